@@ -3,5 +3,14 @@
 //! Everything the control tick touches is sized at construction and reused; this crate
 //! does no I/O (no files, no sockets, no async runtime).
 
+pub mod banded;
+pub mod closed_loop;
 pub mod footprint;
 pub mod kinematics;
+pub mod mpc;
+pub mod params;
+pub mod reference;
+pub mod scene;
+pub mod sensitivity;
+#[cfg(test)]
+mod test_rng;

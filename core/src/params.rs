@@ -1,0 +1,443 @@
+//! The one parameter table: name, unit, bounds, default and meaning of every planner tunable.
+//!
+//! MAVLink PARAM, config files, field dumps and ASE all read [`TABLE`]; nothing else states a
+//! default or a bound. Names are MAVLink-safe (≤ 16 ASCII characters); `key` is the config-file
+//! (TOML) spelling. The MPC cost uses the paper's *linear* weight convention:
+//! `q_s‖s−s*‖² + p_v(v−v*)² − η·d` (NeuPAN's code squares q_s and p_u instead).
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// Identifies one tunable; the discriminant is its fixed index in [`TABLE`] (MAVLink param_index).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ParamId {
+    /// State-tracking weight q_s.
+    QS,
+    /// Speed-tracking weight p_v.
+    PV,
+    /// Clearance reward weight η.
+    Eta,
+    /// Upper bound of the distance variable d_h.
+    DMax,
+    /// Lower bound of the distance variable d_h (safety margin).
+    DMin,
+    /// Penalty ρ on d_h above the linearised obstacle distance.
+    Rho,
+    /// Proximal weight bk towards the previous solution.
+    Bk,
+    /// Horizon length T.
+    Horizon,
+    /// Step length of the horizon.
+    Dt,
+    /// Obstacle points per horizon step K.
+    PointsPerStep,
+    /// Maximum obstacle points accepted per tick.
+    MaxPoints,
+    /// Re-linearisation passes per tick.
+    Passes,
+    /// Early-exit threshold of the re-linearisation passes.
+    RelinTol,
+    /// Interior-point tolerance.
+    Tolerance,
+    /// Interior-point iteration cap.
+    MaxIter,
+}
+
+/// When a change to a parameter can take effect.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scope {
+    /// Applied to the running MPC at the next tick.
+    Live,
+    /// Changes buffer sizes or the QP's sparsity: takes effect when the MPC is rebuilt.
+    Restart,
+}
+
+/// One row of the parameter table.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ParamSpec {
+    /// Which parameter this row describes.
+    pub id: ParamId,
+    /// MAVLink name (≤ 16 chars, upper case).
+    pub name: &'static str,
+    /// Config-file key.
+    pub key: &'static str,
+    /// SI unit of the value ("1" for dimensionless).
+    pub unit: &'static str,
+    /// Smallest accepted value.
+    pub min: f64,
+    /// Largest accepted value.
+    pub max: f64,
+    /// Value used when nothing else is configured.
+    pub default: f64,
+    /// Whether only whole numbers are valid.
+    pub integer: bool,
+    /// When a change takes effect.
+    pub scope: Scope,
+    /// One-line meaning, for dumps and ground stations.
+    pub description: &'static str,
+}
+
+/// Builds one table row; positional so the table below reads as a table.
+#[allow(clippy::too_many_arguments)]
+const fn spec(
+    id: ParamId,
+    name: &'static str,
+    key: &'static str,
+    unit: &'static str,
+    bounds: (f64, f64, f64),
+    integer: bool,
+    scope: Scope,
+    description: &'static str,
+) -> ParamSpec {
+    ParamSpec {
+        id,
+        name,
+        key,
+        unit,
+        min: bounds.0,
+        max: bounds.1,
+        default: bounds.2,
+        integer,
+        scope,
+        description,
+    }
+}
+
+use ParamId as P;
+use Scope::{Live, Restart};
+
+/// Every planner tunable, in fixed order (index = `ParamId as usize`).
+/// Columns: id, MAVLink name, config key, unit, (min, max, default), integer, scope, meaning.
+#[rustfmt::skip]
+pub const TABLE: [ParamSpec; 15] = [
+    spec(P::QS, "MPC_Q_S", "q_s", "1/m^2", (0.0, 100.0, 1.0), false, Live,
+        "weight of the squared deviation from the reference path states"),
+    spec(P::PV, "MPC_P_V", "p_v", "s^2/m^2", (0.0, 100.0, 1.0), false, Live,
+        "weight of the squared deviation from the reference speed"),
+    spec(P::Eta, "MPC_ETA", "eta", "1/m", (0.0, 100.0, 1.0), false, Live,
+        "reward per metre of obstacle clearance, summed over the horizon"),
+    spec(P::DMax, "MPC_D_MAX", "d_max", "m", (0.05, 5.0, 0.5), false, Live,
+        "clearance beyond which no further reward is given"),
+    spec(P::DMin, "MPC_D_MIN", "d_min", "m", (0.0, 1.0, 0.1), false, Live,
+        "minimum clearance the distance variables must keep"),
+    spec(P::Rho, "MPC_RHO", "rho", "1/m^2", (1.0, 1.0e5, 400.0), false, Live,
+        "penalty on claimed clearance above the linearised obstacle distance"),
+    spec(P::Bk, "MPC_BK", "bk", "1", (1.0e-3, 10.0, 0.1), false, Live,
+        "proximal weight keeping each solve near its linearisation point"),
+    spec(P::Horizon, "MPC_HORIZON", "horizon", "steps", (2.0, 50.0, 10.0), true, Restart,
+        "number of steps T of the receding horizon"),
+    spec(P::Dt, "MPC_DT", "dt", "s", (0.02, 0.5, 0.1), false, Restart,
+        "duration of one horizon step"),
+    spec(P::PointsPerStep, "MPC_PTS_STEP", "points_per_step", "points", (1.0, 32.0, 10.0), true, Restart,
+        "nearest obstacle points K considered at each horizon step"),
+    spec(P::MaxPoints, "MPC_MAX_PTS", "max_points", "points", (1.0, 1024.0, 256.0), true, Restart,
+        "most obstacle points accepted per tick"),
+    spec(P::Passes, "MPC_PASSES", "relin_passes", "passes", (1.0, 5.0, 2.0), true, Live,
+        "most QP solves per tick, each re-linearised around the previous one"),
+    spec(P::RelinTol, "MPC_RELIN_TOL", "relin_tol", "m", (0.0, 1.0, 0.005), false, Live,
+        "skip further passes once a solution moves less than this from its linearisation"),
+    spec(P::Tolerance, "MPC_TOL", "tolerance", "1", (1.0e-10, 1.0e-3, 1.0e-6), false, Live,
+        "interior-point feasibility and gap tolerance"),
+    spec(P::MaxIter, "MPC_MAX_ITER", "max_iter", "iterations", (5.0, 200.0, 50.0), true, Live,
+        "interior-point iteration cap; hitting it is a failed solve"),
+];
+
+impl ParamId {
+    /// This parameter's row in [`TABLE`].
+    pub fn spec(self) -> &'static ParamSpec {
+        &TABLE[self as usize]
+    }
+
+    /// Looks a parameter up by its MAVLink name or its config key.
+    pub fn find(name: &str) -> Option<ParamId> {
+        TABLE
+            .iter()
+            .find(|s| s.name == name || s.key == name)
+            .map(|s| s.id)
+    }
+}
+
+/// Why a parameter value was refused.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ParamError {
+    /// No parameter has this name or key.
+    Unknown(String),
+    /// NaN or infinite.
+    NonFinite { name: &'static str },
+    /// Outside the table bounds.
+    OutOfBounds {
+        name: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+    /// A fractional value for a whole-number parameter.
+    NotInteger { name: &'static str, value: f64 },
+    /// Cross-parameter rule broken (e.g. d_min ≥ d_max).
+    Inconsistent(&'static str),
+    /// A restart-scope parameter cannot change on a running MPC.
+    NeedsRestart { name: &'static str },
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ParamError::Unknown(n) => write!(f, "unknown parameter `{n}`"),
+            ParamError::NonFinite { name } => write!(f, "{name}: value is not finite"),
+            ParamError::OutOfBounds {
+                name,
+                value,
+                min,
+                max,
+            } => write!(f, "{name}: {value} is outside [{min}, {max}]"),
+            ParamError::NotInteger { name, value } => {
+                write!(f, "{name}: {value} is not a whole number")
+            }
+            ParamError::Inconsistent(why) => write!(f, "inconsistent parameters: {why}"),
+            ParamError::NeedsRestart { name } => {
+                write!(
+                    f,
+                    "{name} changes buffer sizes: rebuild the planner to apply it"
+                )
+            }
+        }
+    }
+}
+
+impl std::error::Error for ParamError {}
+
+/// Checks one value against its table row.
+pub fn check(id: ParamId, value: f64) -> Result<(), ParamError> {
+    let s = id.spec();
+    if !value.is_finite() {
+        return Err(ParamError::NonFinite { name: s.name });
+    }
+    if value < s.min || value > s.max {
+        return Err(ParamError::OutOfBounds {
+            name: s.name,
+            value,
+            min: s.min,
+            max: s.max,
+        });
+    }
+    if s.integer && value.fract() != 0.0 {
+        return Err(ParamError::NotInteger {
+            name: s.name,
+            value,
+        });
+    }
+    Ok(())
+}
+
+/// Values of every planner tunable; field names are the config keys of [`TABLE`].
+///
+/// Deserialises from the `[mpc]` table of `config/planner.toml`; missing keys take the table
+/// default, unknown keys are an error. Call [`PlannerParams::validate`] after loading.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerParams {
+    /// See [`ParamId::QS`].
+    pub q_s: f64,
+    /// See [`ParamId::PV`].
+    pub p_v: f64,
+    /// See [`ParamId::Eta`].
+    pub eta: f64,
+    /// See [`ParamId::DMax`] [m].
+    pub d_max: f64,
+    /// See [`ParamId::DMin`] [m].
+    pub d_min: f64,
+    /// See [`ParamId::Rho`].
+    pub rho: f64,
+    /// See [`ParamId::Bk`].
+    pub bk: f64,
+    /// See [`ParamId::Horizon`] [steps].
+    pub horizon: usize,
+    /// See [`ParamId::Dt`] [s].
+    pub dt: f64,
+    /// See [`ParamId::PointsPerStep`].
+    pub points_per_step: usize,
+    /// See [`ParamId::MaxPoints`].
+    pub max_points: usize,
+    /// See [`ParamId::Passes`].
+    pub relin_passes: usize,
+    /// See [`ParamId::RelinTol`] [m].
+    pub relin_tol: f64,
+    /// See [`ParamId::Tolerance`].
+    pub tolerance: f64,
+    /// See [`ParamId::MaxIter`].
+    pub max_iter: u32,
+}
+
+impl Default for PlannerParams {
+    fn default() -> Self {
+        let mut p = PlannerParams {
+            q_s: 0.0,
+            p_v: 0.0,
+            eta: 0.0,
+            d_max: 0.0,
+            d_min: 0.0,
+            rho: 0.0,
+            bk: 0.0,
+            horizon: 0,
+            dt: 0.0,
+            points_per_step: 0,
+            max_points: 0,
+            relin_passes: 0,
+            relin_tol: 0.0,
+            tolerance: 0.0,
+            max_iter: 0,
+        };
+        for s in &TABLE {
+            p.store(s.id, s.default);
+        }
+        p
+    }
+}
+
+impl PlannerParams {
+    /// Current value of one parameter (whole numbers as f64, as MAVLink REAL32 carries them).
+    pub fn get(&self, id: ParamId) -> f64 {
+        match id {
+            P::QS => self.q_s,
+            P::PV => self.p_v,
+            P::Eta => self.eta,
+            P::DMax => self.d_max,
+            P::DMin => self.d_min,
+            P::Rho => self.rho,
+            P::Bk => self.bk,
+            P::Horizon => self.horizon as f64,
+            P::Dt => self.dt,
+            P::PointsPerStep => self.points_per_step as f64,
+            P::MaxPoints => self.max_points as f64,
+            P::Passes => self.relin_passes as f64,
+            P::RelinTol => self.relin_tol,
+            P::Tolerance => self.tolerance,
+            P::MaxIter => self.max_iter as f64,
+        }
+    }
+
+    /// Sets one parameter after checking it against the table and the cross-parameter rules;
+    /// on error nothing changes.
+    pub fn set(&mut self, id: ParamId, value: f64) -> Result<(), ParamError> {
+        check(id, value)?;
+        let mut next = *self;
+        next.store(id, value);
+        next.check_consistency()?;
+        *self = next;
+        Ok(())
+    }
+
+    /// Checks every value against the table and the cross-parameter rules.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for s in &TABLE {
+            check(s.id, self.get(s.id))?;
+        }
+        self.check_consistency()
+    }
+
+    fn check_consistency(&self) -> Result<(), ParamError> {
+        if self.d_min >= self.d_max {
+            return Err(ParamError::Inconsistent("d_min must be below d_max"));
+        }
+        Ok(())
+    }
+
+    /// Writes a value already checked by [`check`]; whole-number fields are exact there.
+    fn store(&mut self, id: ParamId, value: f64) {
+        match id {
+            P::QS => self.q_s = value,
+            P::PV => self.p_v = value,
+            P::Eta => self.eta = value,
+            P::DMax => self.d_max = value,
+            P::DMin => self.d_min = value,
+            P::Rho => self.rho = value,
+            P::Bk => self.bk = value,
+            P::Horizon => self.horizon = value as usize,
+            P::Dt => self.dt = value,
+            P::PointsPerStep => self.points_per_step = value as usize,
+            P::MaxPoints => self.max_points = value as usize,
+            P::Passes => self.relin_passes = value as usize,
+            P::RelinTol => self.relin_tol = value,
+            P::Tolerance => self.tolerance = value,
+            P::MaxIter => self.max_iter = value as u32,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_is_indexed_by_id_and_names_are_mavlink_safe() {
+        for (i, s) in TABLE.iter().enumerate() {
+            assert_eq!(s.id as usize, i, "{} out of order", s.name);
+            assert!(s.name.len() <= 16 && s.name.is_ascii(), "{}", s.name);
+            assert!(s.min <= s.default && s.default <= s.max, "{}", s.name);
+            assert_eq!(ParamId::find(s.name), Some(s.id));
+            assert_eq!(ParamId::find(s.key), Some(s.id));
+        }
+        let mut names: Vec<_> = TABLE.iter().map(|s| s.name).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), TABLE.len(), "duplicate names");
+    }
+
+    #[test]
+    fn defaults_come_from_the_table_and_validate() {
+        let p = PlannerParams::default();
+        for s in &TABLE {
+            assert_eq!(p.get(s.id), s.default, "{}", s.name);
+        }
+        p.validate().unwrap();
+    }
+
+    #[test]
+    fn set_rejects_bad_values_and_changes_nothing() {
+        let mut p = PlannerParams::default();
+        let before = p;
+        assert!(matches!(
+            p.set(P::Eta, 1e9),
+            Err(ParamError::OutOfBounds { .. })
+        ));
+        assert!(matches!(
+            p.set(P::QS, f64::NAN),
+            Err(ParamError::NonFinite { .. })
+        ));
+        assert!(matches!(
+            p.set(P::Horizon, 10.5),
+            Err(ParamError::NotInteger { .. })
+        ));
+        assert!(matches!(
+            p.set(P::DMin, 0.8),
+            Err(ParamError::Inconsistent(_))
+        ));
+        assert_eq!(p, before);
+        p.set(P::Horizon, 20.0).unwrap();
+        assert_eq!(p.horizon, 20);
+    }
+
+    #[test]
+    fn planner_toml_matches_the_table() {
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct File {
+            mpc: PlannerParams,
+        }
+        let text = include_str!("../../config/planner.toml");
+        let file: File = toml::from_str(text).expect("config/planner.toml parses");
+        let raw: toml::Table = toml::from_str(text).unwrap();
+        let keys = raw["mpc"].as_table().unwrap();
+        for s in &TABLE {
+            assert!(keys.contains_key(s.key), "planner.toml lacks {}", s.key);
+            assert_eq!(file.mpc.get(s.id), s.default, "planner.toml {}", s.key);
+        }
+    }
+
+    #[test]
+    fn unknown_config_key_is_an_error_naming_it() {
+        let err = toml::from_str::<PlannerParams>("q_s = 1.0\nqs = 2.0\n").unwrap_err();
+        assert!(err.to_string().contains("qs"), "{err}");
+    }
+}
