@@ -32,13 +32,19 @@ const BEHIND: f64 = 2.0;
 const AHEAD: f64 = 8.0;
 /// Clutter blobs in the window (one per metre).
 const BLOBS: usize = 10;
-/// Clearance reward η [1/m].
-const ETA: f64 = 1.0;
 
 /// One benchmark configuration.
 struct Case {
     horizon: usize,
     points: usize,
+    /// Obstacle points per horizon step K.
+    per_step: usize,
+}
+
+impl Case {
+    fn name(&self) -> String {
+        format!("T={} N={} K={}", self.horizon, self.points, self.per_step)
+    }
 }
 
 /// Measured figures of one case [ms unless stated].
@@ -56,10 +62,17 @@ fn main() -> ExitCode {
         Case {
             horizon: 10,
             points: 100,
+            per_step: 10,
         },
         Case {
             horizon: 20,
             points: 256,
+            per_step: 10,
+        },
+        Case {
+            horizon: 10,
+            points: 100,
+            per_step: 5,
         },
     ];
     let mut results = Vec::new();
@@ -67,7 +80,7 @@ fn main() -> ExitCode {
         match run(case) {
             Ok(r) => results.push(r),
             Err(e) => {
-                eprintln!("mpc bench: T={} N={}: {e}", case.horizon, case.points);
+                eprintln!("mpc bench: {}: {e}", case.name());
                 return ExitCode::FAILURE;
             }
         }
@@ -88,13 +101,11 @@ fn hunter() -> std::result::Result<RobotModel, String> {
     })
 }
 
-/// Table defaults except the horizon, and η = 1 as in the sample corridor scene (with η = 10
-/// the robot stops in front of the clutter and the ticks are no longer those of a moving
-/// robot).
-fn params(horizon: usize) -> std::result::Result<PlannerParams, String> {
+/// Table defaults except the horizon and the points per step.
+fn params(case: &Case) -> std::result::Result<PlannerParams, String> {
     let mut p = PlannerParams::default();
-    p.set(ParamId::Horizon, horizon as f64)
-        .and_then(|()| p.set(ParamId::Eta, ETA))
+    p.set(ParamId::Horizon, case.horizon as f64)
+        .and_then(|()| p.set(ParamId::PointsPerStep, case.per_step as f64))
         .map_err(|e| e.to_string())?;
     Ok(p)
 }
@@ -102,7 +113,7 @@ fn params(horizon: usize) -> std::result::Result<PlannerParams, String> {
 /// Drives WARMUP + TICKS ticks and times the last TICKS.
 fn run(case: &Case) -> std::result::Result<Result, String> {
     let robot = hunter()?;
-    let params = params(case.horizon)?;
+    let params = params(case)?;
     let (dt, decel) = (params.dt, 0.5 * robot.max_accel);
     let mut mpc = Mpc::new(robot.clone(), params).map_err(|e| e.to_string())?;
     let mut sensitivity = Sensitivity::new(&mpc);
@@ -219,7 +230,7 @@ fn print_table(cases: &[Case], results: &[Result]) {
          {TICKS} ticks after {WARMUP} warm-up, times in ms"
     );
     println!(
-        "{:<12} {:>7} {:>7} {:>7} {:>10} {:>8} {:>8} {:>11} {:>8} {:>9}",
+        "{:<18} {:>7} {:>7} {:>7} {:>10} {:>8} {:>8} {:>11} {:>8} {:>9}",
         "case",
         "step",
         "p99",
@@ -233,8 +244,8 @@ fn print_table(cases: &[Case], results: &[Result]) {
     );
     for (c, r) in cases.iter().zip(results) {
         println!(
-            "{:<12} {:>7.3} {:>7.3} {:>7.3} {:>10.1} {:>8} {:>8.3} {:>11.3} {:>8} {:>9.1}",
-            format!("T={} N={}", c.horizon, c.points),
+            "{:<18} {:>7.3} {:>7.3} {:>7.3} {:>10.1} {:>8} {:>8.3} {:>11.3} {:>8} {:>9.1}",
+            c.name(),
             r.step.median,
             r.step.p99,
             r.step.max,
@@ -254,7 +265,7 @@ fn print_json(cases: &[Case], results: &[Result]) {
         .zip(results)
         .map(|(c, r)| {
             json!({
-                "horizon": c.horizon, "points": c.points, "ticks": TICKS,
+                "horizon": c.horizon, "points": c.points, "points_per_step": c.per_step, "ticks": TICKS,
                 "step_ms": {"median": r.step.median, "p99": r.step.p99, "max": r.step.max},
                 "gradient_ms": {"median": r.gradient.median, "p99": r.gradient.p99},
                 "mean_iterations": r.mean_iterations,

@@ -135,7 +135,7 @@ pub const TABLE: [ParamSpec; 15] = [
         "most obstacle points accepted per tick"),
     spec(P::Passes, "MPC_PASSES", "relin_passes", "passes", (1.0, 5.0, 2.0), true, Live,
         "most QP solves per tick, each re-linearised around the previous one"),
-    spec(P::RelinTol, "MPC_RELIN_TOL", "relin_tol", "m", (0.0, 1.0, 0.005), false, Live,
+    spec(P::RelinTol, "MPC_RELIN_TOL", "relin_tol", "m", (0.0, 1.0, 0.02), false, Live,
         "skip further passes once a solution moves less than this from its linearisation"),
     spec(P::Tolerance, "MPC_TOL", "tolerance", "1", (1.0e-10, 1.0e-3, 1.0e-6), false, Live,
         "interior-point feasibility and gap tolerance"),

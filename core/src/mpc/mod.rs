@@ -301,16 +301,13 @@ impl Mpc {
 
     /// Sets one live parameter, checked against the table; restart-scope parameters are refused.
     pub fn set_param(&mut self, id: ParamId, value: f64) -> Result<(), ParamError> {
-        let spec = id.spec();
-        if spec.scope == Scope::Restart && value != self.params.get(id) {
-            return Err(ParamError::NeedsRestart { name: spec.name });
-        }
-        self.params.set(id, value)?;
-        self.apply_settings();
-        Ok(())
+        let mut next = self.params;
+        next.set(id, value)?;
+        self.set_params(&next)
     }
 
-    /// Replaces all live parameters at once (restart-scope values must be unchanged).
+    /// Replaces all live parameters at once (restart-scope values must be unchanged); on error
+    /// nothing changes.
     pub fn set_params(&mut self, params: &PlannerParams) -> Result<(), ParamError> {
         params.validate()?;
         for s in TABLE.iter().filter(|s| s.scope == Scope::Restart) {
@@ -318,8 +315,10 @@ impl Mpc {
                 return Err(ParamError::NeedsRestart { name: s.name });
             }
         }
+        if (params.tolerance, params.max_iter) != (self.params.tolerance, self.params.max_iter) {
+            self.apply_settings(params)?;
+        }
         self.params = *params;
-        self.apply_settings();
         Ok(())
     }
 
@@ -583,13 +582,14 @@ impl Mpc {
         }
     }
 
-    /// Pushes tolerance and iteration cap to clarabel (allocates once: only on a change).
-    fn apply_settings(&mut self) {
+    /// Pushes tolerance and iteration cap to clarabel (clones its settings: only on a change).
+    fn apply_settings(&mut self, params: &PlannerParams) -> Result<(), ParamError> {
         let mut settings = self.solver.settings().clone();
-        settings.max_iter = self.params.max_iter;
-        set_tolerance(&mut settings, self.params.tolerance);
-        // The new settings differ only in tolerances, which clarabel accepts as an update.
-        let _ = self.solver.update_settings(settings);
+        settings.max_iter = params.max_iter;
+        set_tolerance(&mut settings, params.tolerance);
+        self.solver
+            .update_settings(settings)
+            .map_err(|_| ParamError::Inconsistent("clarabel refused the tolerance settings"))
     }
 
     fn solve(&mut self, pass: usize) -> Result<(), StepErrorKind> {

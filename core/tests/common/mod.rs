@@ -69,7 +69,7 @@ pub fn scenario(
         path: path.iter().map(|p| Vector2::new(p.0, p.1)).collect(),
         ref_speed: 1.0,
         obstacles: w.points.clone(),
-        params: env_params(),
+        params: PlannerParams::default(),
         max_steps: 600,
         goal_tolerance: 0.3,
         sensing_range: 10.0,
@@ -89,13 +89,7 @@ pub fn hunter_scenario(
 /// cuboid, independent of serp's footprint code.
 pub fn assert_drives(s: &Scenario, w: &World) -> Summary {
     let mut poses = Vec::new();
-    let summary = closed_loop::run(s, |r| {
-        if std::env::var("TRACE").is_ok() && poses.len() % 10 == 0 {
-            eprintln!("{}", serde_json::to_string(r).unwrap());
-        }
-        poses.push(r.state)
-    })
-    .unwrap();
+    let summary = closed_loop::run(s, |r| poses.push(r.state)).unwrap();
     eprintln!("{summary:?}");
     assert!(summary.reached, "goal not reached: {summary:?}");
     assert!(
@@ -134,15 +128,4 @@ pub fn assert_drives(s: &Scenario, w: &World) -> Summary {
         "parry finds a collision: clearance {min_parry}"
     );
     summary
-}
-
-fn env_params() -> PlannerParams {
-    let mut p = PlannerParams::default();
-    for (k, v) in std::env::vars() {
-        if let Some(name) = k.strip_prefix("P_") {
-            let id = serp_core::params::ParamId::find(&name.to_lowercase()).unwrap();
-            p.set(id, v.parse().unwrap()).unwrap();
-        }
-    }
-    p
 }
