@@ -436,6 +436,18 @@ mod tests {
     }
 
     #[test]
+    fn table_and_values_serialise_for_dumps() {
+        let rows = serde_json::to_value(TABLE).unwrap();
+        assert_eq!(rows[0]["name"], "MPC_Q_S");
+        assert_eq!(rows[0]["unit"], "1/m^2");
+        assert_eq!(rows[7]["scope"], "restart");
+        let mut p = PlannerParams::default();
+        p.set(P::Eta, 2.5).unwrap();
+        let text = serde_json::to_string(&p).unwrap();
+        assert_eq!(serde_json::from_str::<PlannerParams>(&text).unwrap(), p);
+    }
+
+    #[test]
     fn unknown_config_key_is_an_error_naming_it() {
         let err = toml::from_str::<PlannerParams>("q_s = 1.0\nqs = 2.0\n").unwrap_err();
         assert!(err.to_string().contains("qs"), "{err}");

@@ -133,6 +133,18 @@ fn parameters_are_checked_and_restart_scope_is_refused_live() {
 }
 
 #[test]
+fn a_diff_drive_stop_also_zeroes_the_yaw_rate() {
+    let mut mpc = Mpc::new(common::diff_drive(), PlannerParams::default()).unwrap();
+    let r = reference(10);
+    let mut bad = input(&r, &[]);
+    bad.pose.x = f64::NAN;
+    assert_eq!(
+        mpc.step(&bad).unwrap_err().stop,
+        Control { v: 0.0, steer: 0.0 }
+    );
+}
+
+#[test]
 fn bad_robot_limits_are_refused_at_construction() {
     let mut robot = hunter();
     robot.max_steer = 2.0;

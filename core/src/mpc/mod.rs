@@ -51,6 +51,17 @@ pub struct RobotModel {
 }
 
 impl RobotModel {
+    /// The command that stops the robot: zero speed; a car-like base holds its steering angle
+    /// (it brakes along its current arc rather than jerking the wheels), a diff-drive base
+    /// also zeroes its yaw rate (holding ω at v = 0 would spin it in place).
+    pub fn stop_command(&self, last: Control) -> Control {
+        let steer = match self.kinematics {
+            Kinematics::Bicycle { .. } => last.steer,
+            Kinematics::DiffDrive => 0.0,
+        };
+        Control { v: 0.0, steer }
+    }
+
     fn validate(&self) -> Result<(), ConfigError> {
         let limits = [
             ("max_speed", self.max_speed),
@@ -144,7 +155,7 @@ pub enum StepErrorKind {
 pub struct StepError {
     /// What went wrong.
     pub kind: StepErrorKind,
-    /// Safe command: zero speed, steering held.
+    /// Safe command ([`RobotModel::stop_command`]).
     pub stop: Control,
 }
 
@@ -327,13 +338,11 @@ impl Mpc {
         self.solved = false;
     }
 
-    /// Runs one tick: `relin_passes` QP solves, each linearised around the previous one.
+    /// Runs one tick: up to `relin_passes` QP solves, each linearised around the previous one
+    /// (stopping early once a solve moves less than `relin_tol` from its linearisation).
     /// Allocates nothing beyond clarabel's one constant allocation per solve.
     pub fn step(&mut self, input: &StepInput) -> Result<&Plan, StepError> {
-        let stop = Control {
-            v: 0.0,
-            steer: input.last_control.steer,
-        };
+        let stop = self.robot.stop_command(input.last_control);
         let fail = |kind| StepError { kind, stop };
         self.check_input(input).map_err(fail)?;
         self.start = input.pose;
@@ -361,10 +370,7 @@ impl Mpc {
     /// linearisation and obstacle selection. Used for finite-difference checks and by ASE to
     /// evaluate a candidate P without moving the robot. The MPC keeps the new parameters.
     pub fn resolve(&mut self, params: &PlannerParams) -> Result<&Plan, StepError> {
-        let stop = Control {
-            v: 0.0,
-            steer: self.last_control.steer,
-        };
+        let stop = self.robot.stop_command(self.last_control);
         let fail = |kind| StepError { kind, stop };
         if !self.solved {
             return Err(fail(StepErrorKind::NoPlan));
@@ -373,7 +379,11 @@ impl Mpc {
             .map_err(|e| fail(StepErrorKind::Param(e)))?;
         self.write_cost();
         self.write_bounds();
-        self.solve(self.params.relin_passes - 1).map_err(fail)?;
+        // Counted as a fresh single solve: `plan.iterations` and `plan.passes` describe it alone.
+        if let Err(kind) = self.solve(0) {
+            self.solved = false;
+            return Err(fail(kind));
+        }
         Ok(&self.plan)
     }
 
