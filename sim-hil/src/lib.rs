@@ -1,0 +1,18 @@
+//! serp-sim: the vehicle on the other end of every wire.
+//!
+//! [`vehicle`] is the plant: a bicycle (or diff-drive) model whose actuators obey speed,
+//! acceleration, steering and steering-rate limits, integrated on the exact arc.
+//! [`firmware`] is the AgileX base firmware behind the CAN bus: standby until asked for CAN
+//! control, the 500 ms command watchdog, E-stop and RC takeover, feedback at its periods.
+//! [`world`] is the 2-D world it drives in (walls, doors, boxes, tagged objects) with ray
+//! casting, clearance, footprint collision and object visibility; [`lidar`] scans that
+//! world with seeded noise; [`scenario`] reads a TOML scenario (vehicle, start, lidar,
+//! world, timed events) and replays its events. [`runtime`] runs all of it in real time on a
+//! CAN transport with a perception feed: the `serp-sim` binary.
+
+pub mod firmware;
+pub mod lidar;
+pub mod runtime;
+pub mod scenario;
+pub mod vehicle;
+pub mod world;
