@@ -8,8 +8,10 @@
 //! casting, clearance, footprint collision and object visibility; [`lidar`] scans that
 //! world with seeded noise; [`scenario`] reads a TOML scenario (vehicle, start, lidar,
 //! world, timed events) and replays its events. [`runtime`] runs all of it in real time on a
-//! CAN transport with a perception feed: the `serp-sim` binary.
+//! CAN transport with a perception feed: the `serp-sim` binary. [`ardupilot`] is ArduPilot
+//! Rover behind a MAVLink link (GUIDED velocity targets, GUID_TIMEOUT, takeover injections).
 
+pub mod ardupilot;
 pub mod firmware;
 pub mod lidar;
 pub mod runtime;

@@ -202,16 +202,9 @@ impl<T: CanTransport> AgileXBase<T> {
 
 impl<T: CanTransport> Base for AgileXBase<T> {
     fn command(&self, setpoint: Control) -> Result<(), BaseError> {
-        if !(setpoint.v.is_finite() && setpoint.steer.is_finite()) {
-            return Err(BaseError::NonFinite);
-        }
-        match self.shared.health() {
-            Health::Ready => {
-                self.shared.set_setpoint(setpoint);
-                Ok(())
-            }
-            other => Err(BaseError::NotReady(other)),
-        }
+        let accepted = super::accept(self.shared.health(), setpoint)?;
+        self.shared.set_setpoint(accepted);
+        Ok(())
     }
 
     async fn stop_now(&self) -> Result<(), BaseError> {

@@ -8,7 +8,9 @@
 //! command again, which the daemon only does after an explicit arm.
 
 pub mod agilex;
+pub mod mavlink;
 
+pub use self::mavlink::{MavlinkBase, MavlinkConfig, RoverSteering};
 pub use agilex::{AgileXBase, AgileXConfig, Steering};
 
 use serp_core::kinematics::Control;
@@ -78,6 +80,8 @@ pub enum BaseError {
     NonFinite,
     /// The start-up sequence did not complete in time; says what was last seen.
     StartupTimeout(String),
+    /// The base refused a start-up command (e.g. arming); says which and its answer.
+    Refused(String),
     /// The transport failed.
     Link(String),
 }
@@ -88,6 +92,7 @@ impl fmt::Display for BaseError {
             BaseError::NotReady(h) => write!(f, "base not ready: {h}"),
             BaseError::NonFinite => write!(f, "setpoint is not finite"),
             BaseError::StartupTimeout(what) => write!(f, "base start-up timed out: {what}"),
+            BaseError::Refused(what) => write!(f, "base refused {what}"),
             BaseError::Link(e) => write!(f, "base link: {e}"),
         }
     }
@@ -109,4 +114,16 @@ pub trait Base: Send + Sync {
 
     /// The current health; `changed()` wakes on every transition.
     fn health(&self) -> watch::Receiver<Health>;
+}
+
+/// The check every driver's [`Base::command`] makes: a finite setpoint, accepted only while
+/// the base is [`Health::Ready`].
+pub(crate) fn accept(health: Health, setpoint: Control) -> Result<Control, BaseError> {
+    if !(setpoint.v.is_finite() && setpoint.steer.is_finite()) {
+        return Err(BaseError::NonFinite);
+    }
+    match health {
+        Health::Ready => Ok(setpoint),
+        other => Err(BaseError::NotReady(other)),
+    }
 }
