@@ -149,13 +149,13 @@ async fn check_odometry(base: &impl Base, sim: &JsonChild) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sil_over_udp() {
-    let p = free_udp_ports(4);
+    // The feed listener takes its port from the kernel first; the bus ports are picked free.
+    let listener = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let feed_port = listener.local_addr().unwrap().port();
+    let p = free_udp_ports(3);
     let sim = format!("udp://127.0.0.1:{},127.0.0.1:{}", p[0], p[1]);
     let host = format!("udp://127.0.0.1:{},127.0.0.1:{}", p[1], p[0]);
-    let feed = format!("udp://127.0.0.1:{},127.0.0.1:{}", p[2], p[3]);
-    let listener = tokio::net::UdpSocket::bind(("127.0.0.1", p[3]))
-        .await
-        .unwrap();
+    let feed = format!("udp://127.0.0.1:{},127.0.0.1:{feed_port}", p[2]);
     let scan = tokio::spawn(async move {
         let mut buf = vec![0; 65536];
         let n = listener.recv(&mut buf).await.unwrap();
