@@ -95,13 +95,7 @@ impl Shared {
         if next != Health::Ready {
             self.set_setpoint(Control::default());
         }
-        self.health.send_if_modified(|h| {
-            let changed = *h != next && *h != Health::Disconnected;
-            if changed {
-                *h = next;
-            }
-            changed
-        });
+        super::publish(&self.health, next);
     }
 
     fn health(&self) -> Health {

@@ -127,3 +127,16 @@ pub(crate) fn accept(health: Health, setpoint: Control) -> Result<Control, BaseE
         other => Err(BaseError::NotReady(other)),
     }
 }
+
+/// Publishes a health transition to `next` (notifying watchers only on a change);
+/// `Disconnected` is terminal. Drivers zero their setpoint before calling this when `next`
+/// is not `Ready`.
+pub(crate) fn publish(health: &watch::Sender<Health>, next: Health) {
+    health.send_if_modified(|h| {
+        let changed = *h != next && *h != Health::Disconnected;
+        if changed {
+            *h = next;
+        }
+        changed
+    });
+}
