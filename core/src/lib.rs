@@ -14,3 +14,4 @@ pub mod scene;
 pub mod sensitivity;
 #[cfg(test)]
 mod test_rng;
+pub mod vehicle;

@@ -7,12 +7,12 @@
 //! name = "two rooms"               # required
 //!
 //! [robot]                          # required
-//! profile = "hunter2"              # a known profile name (only "hunter2" so far), or an
-//!                                  # inline table of every VehicleProfile field:
-//! # profile = { kinematics = { Bicycle = { wheelbase = 0.65 } }, track = 0.605,
+//! profile = "hunter2"              # a built-in profile ("hunter2", "scout-mini"), or an
+//!                                  # inline table (serp_core::vehicle's format):
+//! # profile = { kinematics = "bicycle", wheelbase = 0.65, track = 0.605,
 //! #             length = 0.98, width = 0.745, rear_overhang = 0.165,
 //! #             max_speed = 1.5, max_accel = 1.0, max_steer = 0.461, max_steer_rate = 1.0 }
-//! # (diff-drive: kinematics = "DiffDrive")
+//! # (diff-drive: kinematics = "diff", no wheelbase)
 //! start = [0.0, 0.0, 0.0]          # x [m], y [m], heading [rad]
 //!
 //! [lidar]                          # optional, and so is each key (defaults shown)
@@ -85,6 +85,7 @@ use toml::Spanned;
 use crate::lidar::LidarConfig;
 use crate::vehicle::VehicleProfile;
 use crate::world::{BoxObstacle, Door, Object, Segment, World, WorldError};
+use serp_core::vehicle::PROFILE_NAMES;
 
 /// A parsed, checked scenario.
 #[derive(Clone, Debug)]
@@ -468,16 +469,16 @@ impl<'de> Visitor<'de> for ProfileVisitor {
     type Value = ProfileSpec;
 
     fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str("a vehicle profile name (\"hunter2\") or a table of VehicleProfile fields")
+        f.write_str("a vehicle profile name or a table of vehicle profile fields")
     }
 
     fn visit_str<E: de::Error>(self, name: &str) -> Result<ProfileSpec, E> {
-        match name {
-            "hunter2" => Ok(ProfileSpec(VehicleProfile::hunter2())),
-            other => Err(E::custom(format!(
-                "unknown vehicle profile \"{other}\" (known: \"hunter2\")"
-            ))),
-        }
+        VehicleProfile::named(name).map(ProfileSpec).ok_or_else(|| {
+            E::custom(format!(
+                "unknown vehicle profile \"{name}\" (known: {})",
+                PROFILE_NAMES.map(|n| format!("\"{n}\"")).join(", ")
+            ))
+        })
     }
 
     fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<ProfileSpec, A::Error> {

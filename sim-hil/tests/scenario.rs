@@ -296,32 +296,32 @@ fn vehicle_profiles_by_name_or_inline() {
     let fields = "track = 0.5, length = 0.6, width = 0.5, rear_overhang = 0.3, \
                   max_speed = 1.0, max_accel = 1.0, max_steer = 1.0, max_steer_rate = 2.0";
     let bicycle = robot(&format!(
-        "{{ kinematics = {{ Bicycle = {{ wheelbase = 0.8 }} }}, {fields} }}"
+        "{{ kinematics = \"bicycle\", wheelbase = 0.8, {fields} }}"
     ));
     let s = Scenario::from_toml(&bicycle, "b.toml").unwrap();
     assert_eq!(s.profile.kinematics, Kinematics::Bicycle { wheelbase: 0.8 });
     assert_eq!((s.profile.track, s.profile.max_steer_rate), (0.5, 2.0));
     assert_eq!(s.start, Pose::new(1.0, 2.0, 0.5));
-    let diff = robot(&format!("{{ kinematics = \"DiffDrive\", {fields} }}"));
+    let diff = robot(&format!("{{ kinematics = \"diff\", {fields} }}"));
     let s = Scenario::from_toml(&diff, "d.toml").unwrap();
     assert_eq!(s.profile.kinematics, Kinematics::DiffDrive);
     let e = Scenario::from_toml(&robot("\"hunter3\""), "u.toml").unwrap_err();
     assert_eq!(
         e.to_string(),
-        "u.toml: line 3: robot.profile: unknown vehicle profile \"hunter3\" (known: \"hunter2\")"
+        "u.toml: line 3: robot.profile: unknown vehicle profile \"hunter3\" (known: \"hunter2\", \"scout-mini\")"
     );
     let bad = robot(&format!(
-        "{{ kinematics = \"DiffDrive\", {} }}",
+        "{{ kinematics = \"diff\", {} }}",
         fields.replace("max_accel = 1.0", "max_accel = -1.0")
     ));
     let e = Scenario::from_toml(&bad, "v.toml").unwrap_err();
     assert_eq!((e.line, e.field.as_str()), (Some(3), "robot.profile"));
     assert!(e.message.contains("max_accel"), "{e}");
     let typo = robot(&format!(
-        "{{ kinematics = {{ Bicycle = {{ wheelbase = \"x\" }} }}, {fields} }}"
+        "{{ kinematics = \"bicycle\", wheelbase = \"x\", {fields} }}"
     ));
     let e = Scenario::from_toml(&typo, "w.toml").unwrap_err();
-    assert_eq!(e.field, "robot.profile.kinematics.Bicycle.wheelbase");
+    assert_eq!(e.field, "robot.profile.wheelbase");
     let e =
         Scenario::from_toml(&robot("\"hunter2\"").replace("0.5]", "nan]"), "n.toml").unwrap_err();
     assert_eq!((e.line, e.field.as_str()), (Some(4), "robot.start"));
