@@ -14,4 +14,5 @@ pub mod scene;
 pub mod sensitivity;
 #[cfg(test)]
 mod test_rng;
+pub mod toml_source;
 pub mod vehicle;

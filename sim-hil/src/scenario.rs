@@ -71,20 +71,19 @@
 //! `x.toml: line 20: event[1]: needs exactly one of spawn_box, narrow_door, remove_object`.
 
 use core::fmt;
-use core::ops::Range;
 use std::collections::VecDeque;
 use std::path::Path;
 
 use nalgebra::Vector2;
 use serde::Deserialize;
 use serde::de::{self, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
-use serde_path_to_error::Segment as PathSegment;
 use serp_core::kinematics::Pose;
 use toml::Spanned;
 
 use crate::lidar::LidarConfig;
 use crate::vehicle::VehicleProfile;
 use crate::world::{BoxObstacle, Door, Object, Segment, World, WorldError};
+use serp_core::toml_source::{Source, SourceError};
 use serp_core::vehicle::PROFILE_NAMES;
 
 /// A parsed, checked scenario.
@@ -147,34 +146,8 @@ pub struct EventQueue {
     applied: Vec<Applied>,
 }
 
-/// A scenario that could not be read.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct ScenarioError {
-    /// The file name given to [`Scenario::from_toml`] or the path given to [`Scenario::load`].
-    pub file: String,
-    /// 1-based line of the offending text, when known.
-    pub line: Option<usize>,
-    /// Field path (`lidar.rays`, `door[0].width`) or element (`door "kitchen"`, `wall[2]`);
-    /// empty for syntax errors.
-    pub field: String,
-    /// What is wrong.
-    pub message: String,
-}
-
-impl fmt::Display for ScenarioError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file)?;
-        if let Some(line) = self.line {
-            write!(f, ": line {line}")?;
-        }
-        if !self.field.is_empty() {
-            write!(f, ": {}", self.field)?;
-        }
-        write!(f, ": {}", self.message)
-    }
-}
-
-impl std::error::Error for ScenarioError {}
+/// A scenario that could not be read: file, line, field and what is wrong.
+pub type ScenarioError = SourceError;
 
 impl Scenario {
     /// Parses and checks scenario `text`; `file_name` is only used in error messages.
@@ -183,7 +156,7 @@ impl Scenario {
             text,
             file: file_name,
         };
-        src.deserialize()?.build(&src)
+        src.deserialize::<RawScenario>()?.build(&src)
     }
 
     /// Reads and parses the scenario file at `path`.
@@ -286,90 +259,6 @@ impl EventQueue {
     pub fn applied(&self) -> &[Applied] {
         &self.applied
     }
-}
-
-/// The text being parsed and its name, for error messages.
-struct Source<'a> {
-    text: &'a str,
-    file: &'a str,
-}
-
-impl Source<'_> {
-    /// An error at byte `span` (if known) of the text.
-    fn error(
-        &self,
-        span: Option<Range<usize>>,
-        field: String,
-        message: impl fmt::Display,
-    ) -> ScenarioError {
-        ScenarioError {
-            file: self.file.to_owned(),
-            line: span.map(|s| line_of(self.text, s.start)),
-            field,
-            message: message.to_string(),
-        }
-    }
-
-    /// TOML → raw tables, with the line and field path of any syntax or type error.
-    fn deserialize(&self) -> Result<RawScenario, ScenarioError> {
-        let de = toml::Deserializer::parse(self.text)
-            .map_err(|e| self.error(e.span(), String::new(), e.message()))?;
-        serde_path_to_error::deserialize(de).map_err(|e| {
-            let field = field_path(e.path());
-            let inner = e.into_inner();
-            self.error(inner.span(), field, inner.message())
-        })
-    }
-}
-
-/// 1-based line number of byte `offset` in `text`.
-fn line_of(text: &str, offset: usize) -> usize {
-    let end = offset.min(text.len());
-    1 + text.as_bytes()[..end]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-}
-
-/// The span of the line that sets `key` in the table whose header starts at byte
-/// `table.start` of `text`: the first line, up to the next `[header]`, that starts with the
-/// key and then `=`.
-fn key_span(text: &str, table: Range<usize>, key: &str) -> Option<Range<usize>> {
-    let body = text.get(table.start..)?;
-    let mut offset = table.start;
-    for (i, line) in body.split_inclusive('\n').enumerate() {
-        let trimmed = line.trim_start();
-        if i > 0 && trimmed.starts_with('[') {
-            return None;
-        }
-        let rest = trimmed.strip_prefix(key);
-        if rest.is_some_and(|r| r.trim_start().starts_with('=')) {
-            return Some(offset..offset + line.len());
-        }
-        offset += line.len();
-    }
-    None
-}
-
-/// `door[0].width`-style path, without the private keys of [`Spanned`] wrappers.
-fn field_path(path: &serde_path_to_error::Path) -> String {
-    let mut out = String::new();
-    for segment in path.iter() {
-        match segment {
-            PathSegment::Seq { index } => out.push_str(&format!("[{index}]")),
-            PathSegment::Map { key } | PathSegment::Enum { variant: key } => {
-                if key.starts_with("$__serde_spanned") {
-                    continue;
-                }
-                if !out.is_empty() {
-                    out.push('.');
-                }
-                out.push_str(key);
-            }
-            PathSegment::Unknown => {}
-        }
-    }
-    out
 }
 
 /// The file as written, before the semantic checks.
@@ -602,7 +491,7 @@ fn lidar_config(
     };
     let config = *raw.get_ref();
     config.validate().map_err(|e| {
-        let span = key_span(src.text, raw.span(), e.field).unwrap_or(raw.span());
+        let span = src.key_span(raw.span(), e.field).unwrap_or(raw.span());
         let message = format!("{} must be {}", e.value, e.expected);
         src.error(Some(span), format!("lidar.{}", e.field), message)
     })?;

@@ -140,3 +140,42 @@ pub(crate) fn publish(health: &watch::Sender<Health>, next: Health) {
         changed
     });
 }
+
+/// Either driver, chosen at run time from configuration. ([`Base`] returns `impl Future`, so
+/// it cannot be a trait object; this enum is the dynamic choice.)
+pub enum AnyBase {
+    /// An AgileX base on a CAN transport.
+    AgileX(AgileXBase<crate::can::AnyTransport>),
+    /// An ArduPilot Rover over MAVLink.
+    Mavlink(MavlinkBase),
+}
+
+impl Base for AnyBase {
+    fn command(&self, setpoint: Control) -> Result<(), BaseError> {
+        match self {
+            AnyBase::AgileX(b) => b.command(setpoint),
+            AnyBase::Mavlink(b) => b.command(setpoint),
+        }
+    }
+
+    async fn stop_now(&self) -> Result<(), BaseError> {
+        match self {
+            AnyBase::AgileX(b) => b.stop_now().await,
+            AnyBase::Mavlink(b) => b.stop_now().await,
+        }
+    }
+
+    fn feedback(&self) -> watch::Receiver<Feedback> {
+        match self {
+            AnyBase::AgileX(b) => b.feedback(),
+            AnyBase::Mavlink(b) => b.feedback(),
+        }
+    }
+
+    fn health(&self) -> watch::Receiver<Health> {
+        match self {
+            AnyBase::AgileX(b) => b.health(),
+            AnyBase::Mavlink(b) => b.health(),
+        }
+    }
+}
