@@ -6,6 +6,7 @@
 pub mod banded;
 pub mod closed_loop;
 pub mod footprint;
+pub mod global_path;
 pub mod kinematics;
 pub mod mpc;
 pub mod params;

@@ -113,6 +113,11 @@ impl JsonChild {
         None
     }
 
+    /// The child's process id (to signal it).
+    pub fn id(&self) -> u32 {
+        self.child.id()
+    }
+
     /// The most recent line received so far (drains the queue).
     pub fn latest(&self) -> Option<serde_json::Value> {
         self.lines.try_iter().last().map(|(_, v)| v)

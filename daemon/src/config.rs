@@ -1,0 +1,506 @@
+//! serpd's configuration file (TOML). Profiles for real bases and the simulator live in
+//! `config/` (`hunter2.toml`, `scout-mini.toml`, `ardupilot-rover.toml`, `sim.toml`); the
+//! default path is `/etc/serpd/serpd.toml`.
+//!
+//! Every table is listed below with its defaults; unknown keys are errors, and every error
+//! names the file, the line and the key (`serpd.toml: line 7: operator.fs_gcs_timeout: …`).
+//!
+//! ```toml
+//! robot_id = "hunter-01"            # required: names the robot in dumps and logs
+//!
+//! [base]                            # required
+//! driver = "agilex"                 # "agilex" (CAN) or "mavlink" (ArduPilot Rover)
+//! bus = "can0"                      # agilex: can0, vcan0 or udp://LOCAL,REMOTE (cannelloni)
+//! # address = "serial:/dev/serial/by-id/usb-ArduPilot_fmuv3-if00:921600"   # mavlink
+//! feedback_timeout = 0.1            # [s] no base feedback this long → stop (agilex)
+//! startup_timeout = 3.0             # [s] CAN mode / GUIDED+arm must be confirmed by then
+//!
+//! [vehicle]                         # required: serp_core::vehicle's profile format
+//!
+//! [mpc]                             # optional: planner parameters (the parameter table)
+//!
+//! [perception]                      # required
+//! listen = "0.0.0.0:20010"          # UDP address the perception feed (SRPF) arrives on
+//! stale_after = 0.5                 # [s] no perception this long → stop
+//! range = 8.0                       # [m] scan points beyond this are ignored
+//!
+//! [map]                             # the occupancy grid the global path is searched on
+//! origin = [-20.0, -20.0]           # world position of the grid's corner [m]
+//! size = [40.0, 40.0]               # [m]
+//! resolution = 0.1                  # [m/cell]
+//! inflation = 0.45                  # obstacle inflation radius [m] (≥ half the width)
+//!
+//! [control]
+//! rate = 50.0                       # control-loop rate [Hz]
+//! ref_speed = 0.8                   # cruise speed along the path [m/s]
+//! goal_tolerance = 0.3              # goal reached within this distance [m]
+//! replan_period = 1.0               # [s] global path refresh
+//!
+//! [operator]                        # the ground-station link
+//! link = "udpin:0.0.0.0:14550"      # mavlink connection string
+//! system_id = 1
+//! fs_gcs_timeout = 5.0              # [s] GCS heartbeat lost → hold; 0 = off
+//!
+//! [safety]
+//! arm_at_start = false              # true only for the simulator: start armed
+//!
+//! control_socket = "/run/serpd/serpd.sock"   # local control socket (mode 0600)
+//!
+//! [log]
+//! format = "text"                   # "text" or "json"
+//! ```
+
+use serde::{Deserialize, Serialize};
+use serp_core::params::PlannerParams;
+use serp_core::toml_source::{Source, SourceError};
+use serp_core::vehicle::VehicleProfile;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+/// Where `serpd run` and `serpd check` look when no `--config` is given.
+pub const DEFAULT_PATH: &str = "/etc/serpd/serpd.toml";
+
+/// The whole configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Names the robot in dumps, logs and STATUSTEXT.
+    pub robot_id: String,
+    /// The base driver and its bus.
+    pub base: BaseConfig,
+    /// Geometry and limits of the vehicle.
+    pub vehicle: VehicleProfile,
+    /// Planner parameters; missing keys take the parameter table's defaults.
+    #[serde(default)]
+    pub mpc: PlannerParams,
+    /// The perception feed.
+    pub perception: PerceptionConfig,
+    /// The occupancy grid for the global path.
+    #[serde(default)]
+    pub map: MapConfig,
+    /// The control loop.
+    #[serde(default)]
+    pub control: ControlConfig,
+    /// The operator (ground station) link.
+    #[serde(default)]
+    pub operator: OperatorConfig,
+    /// Arming policy.
+    #[serde(default)]
+    pub safety: SafetyConfig,
+    /// Path of the local control socket (`serpd status`, `serpd params dump` use it).
+    #[serde(default = "default_socket")]
+    pub control_socket: PathBuf,
+    /// Logging.
+    #[serde(default)]
+    pub log: LogConfig,
+}
+
+/// The base driver.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "driver", rename_all = "lowercase", deny_unknown_fields)]
+pub enum BaseConfig {
+    /// An AgileX base (Hunter, Scout) speaking protocol v2 on a CAN bus.
+    Agilex {
+        /// `can0`, `vcan0` or `udp://LOCAL,REMOTE` (cannelloni format).
+        bus: String,
+        /// No feedback for this long is lost feedback [s].
+        #[serde(default = "default_feedback_timeout")]
+        feedback_timeout: f64,
+        /// CAN mode must be confirmed within this [s].
+        #[serde(default = "default_agilex_startup")]
+        startup_timeout: f64,
+    },
+    /// An ArduPilot Rover flight controller over MAVLink (GUIDED velocity targets).
+    Mavlink {
+        /// MAVLink connection string (`serial:/dev/…:921600`, `udpout:…`, `udpin:…`).
+        address: String,
+        /// GUIDED + armed must be confirmed within this [s].
+        #[serde(default = "default_mavlink_startup")]
+        startup_timeout: f64,
+    },
+}
+
+/// The perception feed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerceptionConfig {
+    /// UDP address the SRPF datagrams arrive on.
+    pub listen: SocketAddr,
+    /// Perception older than this stops the robot [s].
+    #[serde(default = "default_stale_after")]
+    pub stale_after: f64,
+    /// Scan points beyond this range are ignored [m].
+    #[serde(default = "default_range")]
+    pub range: f64,
+}
+
+/// The occupancy grid.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapConfig {
+    /// World position of the grid's lower-left corner [m].
+    pub origin: [f64; 2],
+    /// Extent [m].
+    pub size: [f64; 2],
+    /// Cell size [m].
+    pub resolution: f64,
+    /// Obstacle inflation radius for the path search [m].
+    pub inflation: f64,
+}
+
+/// The control loop.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// Loop rate [Hz].
+    pub rate: f64,
+    /// Cruise speed along the path [m/s].
+    pub ref_speed: f64,
+    /// Goal reached within this distance [m].
+    pub goal_tolerance: f64,
+    /// Global path refresh period [s].
+    pub replan_period: f64,
+}
+
+/// The operator link.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OperatorConfig {
+    /// MAVLink connection string.
+    pub link: String,
+    /// Our MAVLink system id.
+    pub system_id: u8,
+    /// GCS heartbeat lost for this long → hold [s]; 0 switches the failsafe off.
+    pub fs_gcs_timeout: f64,
+}
+
+/// Arming policy.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Start armed (for the simulator only; a real base waits for an explicit arm).
+    pub arm_at_start: bool,
+}
+
+/// Log output.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LogConfig {
+    /// Line format.
+    pub format: LogFormat,
+}
+
+/// Line format of the logs on stderr.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum LogFormat {
+    /// Human-readable (journald adds its own timestamps).
+    #[default]
+    Text,
+    /// One JSON object per line.
+    Json,
+}
+
+fn default_socket() -> PathBuf {
+    PathBuf::from("/run/serpd/serpd.sock")
+}
+fn default_feedback_timeout() -> f64 {
+    0.1
+}
+fn default_agilex_startup() -> f64 {
+    3.0
+}
+fn default_mavlink_startup() -> f64 {
+    10.0
+}
+fn default_stale_after() -> f64 {
+    0.5
+}
+fn default_range() -> f64 {
+    8.0
+}
+
+impl Default for MapConfig {
+    fn default() -> Self {
+        MapConfig {
+            origin: [-20.0, -20.0],
+            size: [40.0, 40.0],
+            resolution: 0.1,
+            inflation: 0.45,
+        }
+    }
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        ControlConfig {
+            rate: 50.0,
+            ref_speed: 0.8,
+            goal_tolerance: 0.3,
+            replan_period: 1.0,
+        }
+    }
+}
+
+impl Default for OperatorConfig {
+    fn default() -> Self {
+        OperatorConfig {
+            link: "udpin:0.0.0.0:14550".into(),
+            system_id: 1,
+            fs_gcs_timeout: 5.0,
+        }
+    }
+}
+
+/// A value outside its allowed range: the key and why.
+struct Invalid {
+    key: String,
+    message: String,
+}
+
+fn invalid(key: &str, message: impl Into<String>) -> Invalid {
+    Invalid {
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+impl Config {
+    /// Reads and checks the file at `path`.
+    pub fn load(path: &Path) -> Result<Config, SourceError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SourceError::file(&file, format!("cannot read: {e}")))?;
+        Config::parse(&text, &file)
+    }
+
+    /// Parses and checks `text`; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Config, SourceError> {
+        let src = Source { text, file };
+        let config: Config = src.deserialize()?;
+        config.check().map_err(|e| {
+            let line = key_line(text, &e.key);
+            SourceError {
+                file: file.into(),
+                line,
+                field: e.key,
+                message: e.message,
+            }
+        })?;
+        Ok(config)
+    }
+
+    /// The checks serde cannot make: ranges and cross-key rules.
+    fn check(&self) -> Result<(), Invalid> {
+        if self.robot_id.trim().is_empty() {
+            return Err(invalid("robot_id", "must not be empty"));
+        }
+        self.mpc.validate().map_err(|e| Invalid {
+            key: param_key(&e),
+            message: e.to_string(),
+        })?;
+        self.check_base()?;
+        positive("perception.stale_after", self.perception.stale_after)?;
+        positive("perception.range", self.perception.range)?;
+        self.check_map()?;
+        self.check_control()?;
+        let fs = self.operator.fs_gcs_timeout;
+        if !(fs.is_finite() && fs >= 0.0) {
+            return Err(invalid(
+                "operator.fs_gcs_timeout",
+                format!("{fs} must be ≥ 0 (0 = off)"),
+            ));
+        }
+        if self.operator.system_id == 0 {
+            return Err(invalid("operator.system_id", "0 is the broadcast id"));
+        }
+        Ok(())
+    }
+
+    fn check_base(&self) -> Result<(), Invalid> {
+        match &self.base {
+            BaseConfig::Agilex {
+                bus,
+                feedback_timeout,
+                startup_timeout,
+            } => {
+                serp_hal::can::TransportSpec::parse(bus)
+                    .map_err(|e| invalid("base.bus", e.to_string()))?;
+                positive("base.feedback_timeout", *feedback_timeout)?;
+                positive("base.startup_timeout", *startup_timeout)
+            }
+            BaseConfig::Mavlink {
+                address,
+                startup_timeout,
+            } => {
+                if !address.contains(':') {
+                    return Err(invalid(
+                        "base.address",
+                        format!(
+                            "{address:?} is not a MAVLink connection string (udpin:…, serial:…)"
+                        ),
+                    ));
+                }
+                positive("base.startup_timeout", *startup_timeout)
+            }
+        }
+    }
+
+    fn check_map(&self) -> Result<(), Invalid> {
+        let m = &self.map;
+        positive("map.resolution", m.resolution)?;
+        positive("map.size", m.size[0].min(m.size[1]))?;
+        positive("map.inflation", m.inflation)?;
+        if !(m.origin[0].is_finite() && m.origin[1].is_finite()) {
+            return Err(invalid("map.origin", "must be finite"));
+        }
+        let cells = (m.size[0] / m.resolution) * (m.size[1] / m.resolution);
+        if cells > 4.0e6 {
+            return Err(invalid(
+                "map.size",
+                format!("{cells:.0} cells: at most 4 million (coarsen map.resolution)"),
+            ));
+        }
+        if m.inflation < 0.5 * self.vehicle.width {
+            return Err(invalid(
+                "map.inflation",
+                format!(
+                    "{} m is less than half the vehicle width ({} m): paths would graze walls",
+                    m.inflation,
+                    0.5 * self.vehicle.width
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn check_control(&self) -> Result<(), Invalid> {
+        let c = &self.control;
+        if !(c.rate.is_finite() && (5.0..=200.0).contains(&c.rate)) {
+            return Err(invalid(
+                "control.rate",
+                format!("{} Hz is outside [5, 200]", c.rate),
+            ));
+        }
+        positive("control.ref_speed", c.ref_speed)?;
+        if c.ref_speed > self.vehicle.max_speed {
+            return Err(invalid(
+                "control.ref_speed",
+                format!(
+                    "{} m/s exceeds vehicle.max_speed ({} m/s)",
+                    c.ref_speed, self.vehicle.max_speed
+                ),
+            ));
+        }
+        positive("control.goal_tolerance", c.goal_tolerance)?;
+        positive("control.replan_period", c.replan_period)
+    }
+
+    /// The effective configuration as TOML (defaults filled in), for `serpd check`.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot print the config: {e}\n"))
+    }
+
+    /// A hash of the effective configuration (FNV-1a 64 over its TOML), so a dump can say
+    /// which configuration it came from.
+    pub fn hash(&self) -> u64 {
+        crate::dump::config_hash(self.to_toml().as_bytes())
+    }
+}
+
+fn positive(key: &str, value: f64) -> Result<(), Invalid> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("{value} must be a positive number")))
+    }
+}
+
+/// `mpc.<key>` of the parameter an error is about (`mpc` for cross-parameter rules).
+fn param_key(e: &serp_core::params::ParamError) -> String {
+    use serp_core::params::{ParamError, ParamId};
+    let name = match e {
+        ParamError::NonFinite { name }
+        | ParamError::OutOfBounds { name, .. }
+        | ParamError::NotInteger { name, .. }
+        | ParamError::NeedsRestart { name } => *name,
+        ParamError::Unknown(_) | ParamError::Inconsistent(_) => return "mpc".into(),
+    };
+    ParamId::find(name).map_or("mpc".into(), |id| format!("mpc.{}", id.spec().key))
+}
+
+/// The line that sets `key` (`table.key`) in `text`, if it is written there.
+fn key_line(text: &str, key: &str) -> Option<usize> {
+    let (table, leaf) = key.rsplit_once('.').unwrap_or(("", key));
+    let src = Source { text, file: "" };
+    let start = if table.is_empty() {
+        0
+    } else {
+        text.find(&format!("[{table}]"))?
+    };
+    src.key_span(start..start, leaf)
+        .map(|s| serp_core::toml_source::line_of(text, s.start))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn profile(name: &str) -> (String, String) {
+        let path = format!("{}/../config/{name}", env!("CARGO_MANIFEST_DIR"));
+        (std::fs::read_to_string(&path).unwrap(), path)
+    }
+
+    #[test]
+    fn every_profile_in_config_loads_and_prints_back_the_same() {
+        for name in [
+            "hunter2.toml",
+            "scout-mini.toml",
+            "ardupilot-rover.toml",
+            "sim.toml",
+        ] {
+            let (text, path) = profile(name);
+            let config = Config::parse(&text, &path).unwrap_or_else(|e| panic!("{e}"));
+            let again = Config::parse(&config.to_toml(), "effective").unwrap();
+            assert_eq!(again, config, "{name}");
+            assert_eq!(again.hash(), config.hash());
+        }
+    }
+
+    fn error(from: &str, to: &str) -> SourceError {
+        let (text, _) = profile("hunter2.toml");
+        assert!(text.contains(from), "{from}");
+        Config::parse(&text.replacen(from, to, 1), "h.toml").unwrap_err()
+    }
+
+    fn line_of(text: &str, needle: &str) -> usize {
+        text.lines().position(|l| l.contains(needle)).unwrap() + 1
+    }
+
+    #[test]
+    fn errors_name_the_file_the_line_and_the_key() {
+        let (text, _) = profile("hunter2.toml");
+        let e = error("fs_gcs_timeout = 5.0", "fs_gcs_timout = 5.0");
+        assert_eq!(e.field, "operator.fs_gcs_timout", "{e}");
+        assert_eq!(e.line, Some(line_of(&text, "fs_gcs_timeout")));
+        assert!(e.to_string().starts_with("h.toml: line "), "{e}");
+        let e = error("[log]", "[mpc]\neta = 1e9\n\n[log]");
+        assert_eq!(e.field, "mpc.eta", "{e}");
+        assert!(e.message.contains("outside [0, 100]"), "{e}");
+        let e = error("ref_speed = 0.8", "ref_speed = 2.0");
+        assert_eq!(e.field, "control.ref_speed", "{e}");
+        assert_eq!(e.line, Some(line_of(&text, "ref_speed")));
+        assert!(e.message.contains("exceeds vehicle.max_speed"), "{e}");
+        let e = error("bus = \"can_agilex\"", "bus = \"udp://nowhere\"");
+        assert_eq!(e.field, "base.bus", "{e}");
+        let e = error("inflation = 0.45", "inflation = 0.2");
+        assert!(e.message.contains("half the vehicle width"), "{e}");
+        let e = error("kinematics = \"bicycle\"", "kinematics = \"diff\"");
+        assert_eq!(e.field, "vehicle", "{e}");
+        assert!(e.message.contains("wheelbase"), "{e}");
+        let e = error("driver = \"agilex\"", "driver = \"roomba\"");
+        assert!(e.message.contains("roomba"), "{e}");
+        let e = Config::parse("robot_id = \"x\"\n", "empty.toml").unwrap_err();
+        assert!(e.message.contains("missing field"), "{e}");
+    }
+}

@@ -1,0 +1,405 @@
+//! The control loop: a fixed-rate task (default 50 Hz) that turns the latest perception and
+//! the global path into one base command per tick.
+//!
+//! Each tick: live parameter changes → operator navigation requests → perception snapshot
+//! (copied into buffers sized at start) → pose estimate (the perception pose dead-reckoned
+//! with the base's measured speed and steering since it arrived) → path reference → MPC →
+//! [`crate::safety::Safety::command`] → status. Nothing here allocates once the buffers have been sized:
+//! `tests/control_allocations.rs` counts it.
+//!
+//! The loop stops the robot and drops its goal (so that nothing resumes by itself) when the
+//! latch is set, when perception goes stale, and when the goal is reached. Only a new goal
+//! moves it again; after a kill, an explicit arm as well.
+
+use crate::config::{ControlConfig, PerceptionConfig};
+use crate::events::Severity;
+use crate::state::{ActiveGoal, HoldReason, Mode, NavKind, NavRequest, Shared, Status};
+use nalgebra::Vector2;
+use serp_core::closed_loop::Sensor;
+use serp_core::kinematics::{Control, Pose};
+use serp_core::mpc::{ConfigError, Mpc, RefPoint, RobotModel, StepInput};
+use serp_core::reference::PathTracker;
+use serp_hal::base::{Base, Feedback};
+use serp_hal::perception::MAX_POINTS;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::watch;
+use tokio::time::{Instant, MissedTickBehavior, interval};
+
+/// Samples kept for the tick-time and wake-up-lateness percentiles.
+const TIMING_WINDOW: usize = 512;
+
+/// Where the pose comes from: the last perception frame and when it arrived.
+#[derive(Clone, Copy, Debug)]
+struct Fix {
+    pose: Pose,
+    seq: u32,
+    at: Instant,
+}
+
+/// Rolling tick timing (fixed buffers).
+struct Timing {
+    tick_ms: Box<[f64; TIMING_WINDOW]>,
+    late_ms: Box<[f64; TIMING_WINDOW]>,
+    scratch: Box<[f64; TIMING_WINDOW]>,
+    n: usize,
+}
+
+impl Timing {
+    fn new() -> Self {
+        Timing {
+            tick_ms: Box::new([0.0; TIMING_WINDOW]),
+            late_ms: Box::new([0.0; TIMING_WINDOW]),
+            scratch: Box::new([0.0; TIMING_WINDOW]),
+            n: 0,
+        }
+    }
+
+    fn record(&mut self, tick_ms: f64, late_ms: f64) {
+        let i = self.n % TIMING_WINDOW;
+        self.tick_ms[i] = tick_ms;
+        self.late_ms[i] = late_ms;
+        self.n += 1;
+    }
+
+    /// 99th percentile of the window of `which` [ms] (no allocation).
+    fn p99(&mut self, late: bool) -> f64 {
+        let len = self.n.min(TIMING_WINDOW);
+        if len == 0 {
+            return 0.0;
+        }
+        let src = if late { &self.late_ms } else { &self.tick_ms };
+        let buf = &mut self.scratch[..len];
+        buf.copy_from_slice(&src[..len]);
+        let k = ((len as f64 * 0.99).ceil() as usize).clamp(1, len) - 1;
+        *buf.select_nth_unstable_by(k, f64::total_cmp).1
+    }
+}
+
+/// The loop's own state; built once, ticked forever.
+pub struct ControlLoop<B: Base> {
+    shared: Arc<Shared>,
+    base: Arc<B>,
+    mpc: Mpc,
+    robot: RobotModel,
+    config: ControlConfig,
+    perception: PerceptionConfig,
+    reference: Vec<RefPoint>,
+    world: Vec<Vector2<f64>>,
+    sensor: Sensor,
+    tracker: Option<PathTracker>,
+    path_version: u64,
+    goal: ActiveGoal,
+    nav: watch::Receiver<NavRequest>,
+    feedback: watch::Receiver<Feedback>,
+    last_control: Control,
+    params_version: u64,
+    fix: Option<Fix>,
+    was_armed: bool,
+    stale: bool,
+    status: Status,
+    timing: Timing,
+}
+
+impl<B: Base> ControlLoop<B> {
+    /// A loop for `robot` with the shared state's current parameters.
+    pub fn new(
+        shared: Arc<Shared>,
+        base: Arc<B>,
+        robot: RobotModel,
+        config: ControlConfig,
+        perception: PerceptionConfig,
+    ) -> Result<Self, ConfigError> {
+        let params = shared.params.get();
+        let mpc = Mpc::new(robot.clone(), params)?;
+        let nav = shared.nav.subscribe();
+        let feedback = base.feedback();
+        Ok(ControlLoop {
+            reference: vec![RefPoint::default(); params.horizon],
+            world: Vec::with_capacity(MAX_POINTS),
+            sensor: Sensor::new(params.max_points, perception.range),
+            params_version: shared.params.version(),
+            was_armed: shared.safety.arming().is_armed(),
+            shared,
+            base,
+            mpc,
+            robot,
+            config,
+            perception,
+            tracker: None,
+            path_version: 0,
+            goal: None,
+            nav,
+            feedback,
+            last_control: Control::default(),
+            fix: None,
+            stale: false,
+            status: Status::default(),
+            timing: Timing::new(),
+        })
+    }
+
+    /// Runs at `config.rate` until the task is dropped.
+    pub async fn run(mut self) {
+        let period = Duration::from_secs_f64(1.0 / self.config.rate);
+        let mut tick = interval(period);
+        tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+        let mut due = Instant::now();
+        loop {
+            tick.tick().await;
+            let began = Instant::now();
+            let late = began.saturating_duration_since(due);
+            self.tick(began);
+            let took = began.elapsed();
+            due += period;
+            if due < began {
+                due = began + period;
+            }
+            self.account(took, late, period);
+        }
+    }
+
+    fn account(&mut self, took: Duration, late: Duration, period: Duration) {
+        self.timing
+            .record(took.as_secs_f64() * 1e3, late.as_secs_f64() * 1e3);
+        if took > period {
+            self.status.overruns += 1;
+            if self.status.overruns.is_power_of_two() {
+                let ms = took.as_secs_f64() * 1e3;
+                self.shared.events.emit(
+                    Severity::Warning,
+                    format_args!("tick overrun {ms:.1} ms (#{})", self.status.overruns),
+                );
+            }
+        }
+        if self.status.ticks.is_multiple_of(50) {
+            self.status.tick_p99_ms = self.timing.p99(false);
+            self.status.late_p99_ms = self.timing.p99(true);
+        }
+    }
+
+    /// One control tick at `now`.
+    pub fn tick(&mut self, now: Instant) {
+        self.sync_params();
+        self.take_request();
+        self.watch_latch();
+        self.read_perception();
+        self.take_path();
+        let feedback = *self.feedback.borrow();
+        let pose = self.pose_estimate(now, &feedback);
+        let control = self.decide(now, pose);
+        if self.was_armed {
+            // Refused only when latched meanwhile (the latch already stopped the base) or
+            // when the base is not ready (its driver holds a zero setpoint then).
+            let _ = self.shared.safety.command(&*self.base, control);
+        }
+        self.last_control = control;
+        self.publish(pose, &feedback, control);
+    }
+
+    fn sync_params(&mut self) {
+        let version = self.shared.params.version();
+        if version == self.params_version {
+            return;
+        }
+        self.params_version = version;
+        let params = self.shared.params.get();
+        match self.mpc.set_params(&params) {
+            Ok(()) => self.shared.events.emit(
+                Severity::Notice,
+                format_args!("planner uses params v{version}"),
+            ),
+            Err(e) => self
+                .shared
+                .events
+                .emit(Severity::Warning, format_args!("params not applied: {e}")),
+        }
+    }
+
+    fn take_request(&mut self) {
+        if !self.nav.has_changed().unwrap_or(false) {
+            return;
+        }
+        let request = *self.nav.borrow_and_update();
+        match request.kind {
+            NavKind::None => {}
+            NavKind::Goal(goal) if self.shared.safety.arming().is_armed() => {
+                self.set_goal(Some((request.seq, goal)));
+            }
+            NavKind::Goal(_) => self
+                .shared
+                .events
+                .emit(Severity::Warning, format_args!("goal refused: not armed")),
+            NavKind::Hold(reason) => {
+                self.drop_goal();
+                let why = match reason {
+                    HoldReason::Operator => "operator",
+                    HoldReason::GcsLost => "GCS heartbeat lost",
+                };
+                self.shared
+                    .events
+                    .emit(Severity::Notice, format_args!("hold: {why}"));
+            }
+        }
+    }
+
+    fn set_goal(&mut self, goal: ActiveGoal) {
+        if goal.is_some() || self.goal.is_some() {
+            self.goal = goal;
+            self.tracker = None;
+            self.mpc.reset();
+            self.shared.active_goal.send_replace(goal);
+        }
+    }
+
+    fn drop_goal(&mut self) {
+        self.set_goal(None);
+    }
+
+    /// A kill drops the goal: arming again never resumes it.
+    fn watch_latch(&mut self) {
+        let armed = self.shared.safety.arming().is_armed();
+        if self.was_armed && !armed {
+            self.drop_goal();
+        }
+        self.was_armed = armed;
+    }
+
+    /// Copies a new perception frame into the loop's buffers (world frame).
+    fn read_perception(&mut self) {
+        let snapshot = self.shared.feed.lock();
+        let (Some(at), Some(pose)) = (snapshot.received, snapshot.perception.pose) else {
+            return;
+        };
+        let seq = snapshot.perception.seq;
+        if self.fix.is_some_and(|f| f.seq == seq && f.at == at) {
+            return;
+        }
+        self.fix = Some(Fix { pose, seq, at });
+        let (s, c) = pose.theta.sin_cos();
+        self.world.clear();
+        self.world
+            .extend(snapshot.perception.points.iter().map(|p| {
+                let (x, y) = (f64::from(p[0]), f64::from(p[1]));
+                Vector2::new(pose.x + c * x - s * y, pose.y + s * x + c * y)
+            }));
+    }
+
+    fn take_path(&mut self) {
+        let mut slot = self.shared.path.lock();
+        let current = self.goal.map(|(seq, _)| seq);
+        if slot.version != self.path_version && current == Some(slot.seq) {
+            self.path_version = slot.version;
+            std::mem::swap(&mut self.tracker, &mut slot.path);
+        }
+    }
+
+    /// The perception pose advanced by the measured motion since it arrived.
+    fn pose_estimate(&self, now: Instant, feedback: &Feedback) -> Option<Pose> {
+        let fix = self.fix?;
+        let age = now.saturating_duration_since(fix.at).as_secs_f64();
+        let measured = Control {
+            v: feedback.speed,
+            steer: feedback.steer,
+        };
+        let pose = self.robot.kinematics.step(fix.pose, measured, age);
+        Some(pose)
+    }
+
+    /// The command for this tick: the MPC's while navigating, else a stop.
+    fn decide(&mut self, now: Instant, pose: Option<Pose>) -> Control {
+        let stop = self.robot.stop_command(self.last_control);
+        let Some(pose) = pose.filter(|_| !self.check_stale(now)) else {
+            return stop;
+        };
+        let Some((_, goal)) = self.goal else {
+            return stop;
+        };
+        if (pose.x - goal.x).hypot(pose.y - goal.y) <= self.config.goal_tolerance {
+            self.drop_goal();
+            self.shared.events.emit(
+                Severity::Info,
+                format_args!("goal reached {:.2} {:.2}", goal.x, goal.y),
+            );
+            return stop;
+        }
+        let Some(tracker) = self.tracker.as_mut() else {
+            return stop; // waiting for the navigator's first path
+        };
+        let params = self.mpc.params();
+        let decel = 0.5 * self.robot.max_accel;
+        tracker.reference(
+            pose,
+            self.config.ref_speed,
+            decel,
+            params.dt,
+            &mut self.reference,
+        );
+        self.status.remaining = tracker.remaining();
+        self.solve(pose)
+    }
+
+    fn solve(&mut self, pose: Pose) -> Control {
+        let seen = self.sensor.sense(pose, &self.world);
+        let input = StepInput {
+            pose,
+            last_control: self.last_control,
+            reference: &self.reference,
+            obstacles: seen,
+        };
+        let began = Instant::now();
+        let result = self.mpc.step(&input).map(|plan| plan.control);
+        self.status.solve_ms = began.elapsed().as_secs_f64() * 1e3;
+        match result {
+            Ok(control) => control,
+            Err(e) => {
+                self.status.failed_solves += 1;
+                if self.status.failed_solves.is_power_of_two() {
+                    self.shared
+                        .events
+                        .emit(Severity::Warning, format_args!("MPC failed: {e}"));
+                }
+                e.stop
+            }
+        }
+    }
+
+    /// Whether perception is stale; going stale drops the goal (reported once).
+    fn check_stale(&mut self, now: Instant) -> bool {
+        let age = self.fix.map_or(f64::INFINITY, |f| {
+            now.saturating_duration_since(f.at).as_secs_f64()
+        });
+        self.status.perception_age = age;
+        let stale = age > self.perception.stale_after;
+        if stale && !self.stale && self.goal.is_some() {
+            self.drop_goal();
+            self.shared.events.emit(
+                Severity::Critical,
+                format_args!("perception lost ({age:.1} s): stopped"),
+            );
+        }
+        self.stale = stale;
+        stale
+    }
+
+    fn publish(&mut self, pose: Option<Pose>, feedback: &Feedback, control: Control) {
+        let s = &mut self.status;
+        s.ticks += 1;
+        s.localised = pose.is_some();
+        s.pose = pose.unwrap_or_default();
+        s.speed = feedback.speed;
+        s.yaw_rate = feedback.yaw_rate;
+        s.battery_v = feedback.battery_v;
+        s.command = [control.v, control.steer];
+        s.goal = self.goal.map(|(_, g)| g);
+        s.mode = if self.goal.is_some() {
+            Mode::Navigate
+        } else {
+            Mode::Hold
+        };
+        if s.goal.is_none() {
+            s.remaining = 0.0;
+        }
+        *crate::state::lock(&self.shared.status) = *s;
+    }
+}

@@ -1,0 +1,238 @@
+//! `serpd run`: starts the base, then the tasks — perception receiver, control loop,
+//! navigator, base watcher, operator link — and runs until SIGINT/SIGTERM or until a task
+//! that safety depends on ends. On the way out the base gets a stop frame.
+
+use crate::config::{BaseConfig, Config};
+use crate::control::ControlLoop;
+use crate::events::{Events, Severity};
+use crate::navigator::Navigator;
+use crate::operator::{self, Identity, Link, LinkConfig};
+use crate::perception_feed;
+use crate::safety::StopReason;
+use crate::state::Shared;
+use serp_core::kinematics::Kinematics;
+use serp_hal::agilex;
+use serp_hal::base::{
+    AgileXBase, AgileXConfig, AnyBase, Base, Health, MavlinkBase, MavlinkConfig, RoverSteering,
+    Steering,
+};
+use std::fmt;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::net::UdpSocket;
+use tokio::task::JoinSet;
+use tracing::{error, info};
+
+/// Why the daemon could not run.
+#[derive(Debug)]
+pub enum RunError {
+    /// The base did not start (bus missing, start-up refused or timed out).
+    Base(String),
+    /// A socket could not be opened.
+    Io(String),
+    /// The configuration was valid TOML but unusable for the planner.
+    Setup(String),
+    /// A task that safety depends on ended.
+    TaskEnded(&'static str),
+}
+
+impl fmt::Display for RunError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RunError::Base(e) => write!(f, "base: {e}"),
+            RunError::Io(e) => write!(f, "{e}"),
+            RunError::Setup(e) => write!(f, "setup: {e}"),
+            RunError::TaskEnded(what) => write!(f, "the {what} task ended"),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+/// Runs the daemon with `config` until a signal or a fatal task end.
+pub async fn run(config: Config) -> Result<(), RunError> {
+    let robot = config
+        .vehicle
+        .robot_model()
+        .map_err(|e| RunError::Setup(e.to_string()))?;
+    let feed = UdpSocket::bind(config.perception.listen)
+        .await
+        .map_err(|e| {
+            RunError::Io(format!(
+                "perception.listen {}: {e}",
+                config.perception.listen
+            ))
+        })?;
+    let base = Arc::new(start_base(&config).await?);
+    info!(robot = %config.robot_id, "base ready");
+    let (events, events_rx) = Events::new(256);
+    let shared = Arc::new(Shared::new(
+        config.robot_id.clone(),
+        config.mpc,
+        config.safety.arm_at_start,
+        events,
+    ));
+    let control = ControlLoop::new(
+        shared.clone(),
+        base.clone(),
+        robot,
+        config.control,
+        config.perception.clone(),
+    )
+    .map_err(|e| RunError::Setup(e.to_string()))?;
+    let navigator = Navigator::new(
+        shared.clone(),
+        &config.map,
+        config.perception.range,
+        config.control.replan_period,
+    )
+    .map_err(|e| RunError::Setup(format!("map: {e}")))?;
+    let link = Link::open(link_config(&config), shared.clone(), base.clone())
+        .await
+        .map_err(|e| RunError::Io(format!("operator.link {}: {e}", config.operator.link)))?;
+    let mut tasks = JoinSet::new();
+    tasks.spawn(async move {
+        control.run().await;
+        "control loop"
+    });
+    tasks.spawn(async move {
+        navigator.run().await;
+        "navigator"
+    });
+    tasks.spawn(perception(feed, shared.clone()));
+    tasks.spawn(watch_base(shared.clone(), base.clone()));
+    tasks.spawn(async move {
+        if let Err(e) = operator::run(Arc::new(link), events_rx).await {
+            error!(error = %e, "operator link failed");
+        }
+        "operator link"
+    });
+    shared
+        .events
+        .emit(Severity::Info, format_args!("serpd {} up", config.robot_id));
+    let outcome = tokio::select! {
+        ended = tasks.join_next() => {
+            let what = ended.map_or("unknown", |r| r.unwrap_or("panicked"));
+            Err(RunError::TaskEnded(what))
+        }
+        () = shutdown_signal() => Ok(()),
+    };
+    let _ = shared.safety.kill(&*base, StopReason::Shutdown).await;
+    info!("base stopped; exiting");
+    tasks.abort_all();
+    outcome
+}
+
+async fn perception(socket: UdpSocket, shared: Arc<Shared>) -> &'static str {
+    perception_feed::receive(socket, shared).await;
+    "perception feed"
+}
+
+/// Latches a stop on every base health change out of `Ready`, and reports every change.
+async fn watch_base<B: Base>(shared: Arc<Shared>, base: Arc<B>) -> &'static str {
+    let mut health = base.health();
+    let mut last = *health.borrow_and_update();
+    while health.changed().await.is_ok() {
+        let now = *health.borrow_and_update();
+        if now == last {
+            continue;
+        }
+        if now == Health::Ready {
+            shared.events.emit(
+                Severity::Notice,
+                format_args!("base ready again: arm to drive"),
+            );
+        } else {
+            shared
+                .events
+                .emit(Severity::Critical, format_args!("base: {now}: stopped"));
+            let _ = shared.safety.kill(&*base, StopReason::Base(now)).await;
+        }
+        last = now;
+    }
+    "base watcher"
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(_) => return std::future::pending().await,
+            };
+        tokio::select! {
+            _ = ctrl_c => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = ctrl_c.await;
+}
+
+fn link_config(config: &Config) -> LinkConfig {
+    let is_vehicle = matches!(config.base, BaseConfig::Agilex { .. });
+    LinkConfig {
+        address: config.operator.link.clone(),
+        identity: Identity::for_base(config.operator.system_id, is_vehicle),
+        fs_gcs_timeout: config.operator.fs_gcs_timeout,
+        max_speed: config.vehicle.max_speed,
+        tick_period_ms: 1e3 / config.control.rate,
+    }
+}
+
+/// Opens the bus and runs the driver's start-up sequence.
+async fn start_base(config: &Config) -> Result<AnyBase, RunError> {
+    let v = &config.vehicle;
+    match &config.base {
+        BaseConfig::Agilex {
+            bus,
+            feedback_timeout,
+            startup_timeout,
+        } => {
+            let transport = serp_hal::can::open(bus)
+                .await
+                .map_err(|e| RunError::Base(format!("base.bus {bus}: {e}")))?;
+            let steering = match v.kinematics {
+                Kinematics::Bicycle { wheelbase } => Steering::Ackermann {
+                    wheelbase,
+                    track: v.track,
+                    max_inner: agilex::inner_from_centre(v.max_steer, wheelbase, v.track),
+                },
+                Kinematics::DiffDrive => Steering::Diff,
+            };
+            let driver = AgileXConfig {
+                steering,
+                feedback_timeout: Duration::from_secs_f64(*feedback_timeout),
+                startup_timeout: Duration::from_secs_f64(*startup_timeout),
+                ..AgileXConfig::hunter2()
+            };
+            AgileXBase::start(Arc::new(transport), driver)
+                .await
+                .map(AnyBase::AgileX)
+                .map_err(|e| RunError::Base(e.to_string()))
+        }
+        BaseConfig::Mavlink {
+            address,
+            startup_timeout,
+        } => {
+            let steering = match v.kinematics {
+                Kinematics::Bicycle { wheelbase } => RoverSteering::Bicycle {
+                    wheelbase,
+                    max_steer: v.max_steer,
+                },
+                Kinematics::DiffDrive => RoverSteering::Skid,
+            };
+            let driver = MavlinkConfig {
+                system_id: config.operator.system_id,
+                startup_timeout: Duration::from_secs_f64(*startup_timeout),
+                ..MavlinkConfig::new(steering)
+            };
+            MavlinkBase::start(address, driver)
+                .await
+                .map(AnyBase::Mavlink)
+                .map_err(|e| RunError::Base(e.to_string()))
+        }
+    }
+}

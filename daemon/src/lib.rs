@@ -1,0 +1,18 @@
+//! serpd: the companion daemon that drives a base with serp's planner.
+//!
+//! The operator runs `serpd run --config PATH` on the robot; `serpd demo` runs it against the
+//! simulator. Tasks: the [`control`] loop (50 Hz), the navigator (global path), the operator
+//! link (MAVLink), the perception feed receiver and the base watcher; they share
+//! [`state::Shared`]. Motion reaches the base only through [`safety::Safety`].
+
+pub mod config;
+pub mod control;
+pub mod daemon;
+pub mod dump;
+pub mod events;
+pub mod navigator;
+pub mod operator;
+pub mod param_protocol;
+pub mod perception_feed;
+pub mod safety;
+pub mod state;

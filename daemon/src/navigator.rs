@@ -1,0 +1,178 @@
+//! The navigator: keeps an occupancy grid of what the perception sees and plans the global
+//! path (A* on the inflated grid, `serp_core::global_path`) to the active goal — at once when
+//! the goal changes, then every `replan_period` so that the path follows the world (a box
+//! appears, a door closes).
+//!
+//! It runs beside the control loop, not in it: planning takes milliseconds and allocates the
+//! path tracker, which the loop then takes over by swapping ([`crate::state::PathMailbox`]).
+
+use crate::config::MapConfig;
+use crate::events::Severity;
+use crate::state::{ActiveGoal, Shared};
+use nalgebra::Vector2;
+use serp_core::global_path::{ConfigError, GridPlanner, OccupancyGrid, PlanError, PlannerConfig};
+use serp_core::kinematics::Pose;
+use serp_core::reference::PathTracker;
+use serp_hal::perception::MAX_POINTS;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::watch;
+use tokio::time::{Instant, MissedTickBehavior, interval};
+
+/// How often new scans are folded into the grid.
+const SCAN_PERIOD: Duration = Duration::from_millis(100);
+/// Most points of one planned path.
+const MAX_PATH_POINTS: usize = 512;
+
+/// The navigator's state.
+pub struct Navigator {
+    shared: Arc<Shared>,
+    grid: OccupancyGrid,
+    planner: GridPlanner,
+    path: Vec<Vector2<f64>>,
+    points: Vec<Vector2<f64>>,
+    range: f64,
+    replan_period: Duration,
+    goal: watch::Receiver<ActiveGoal>,
+    last_scan: Option<(u32, Instant)>,
+    last_error: Option<PlanError>,
+}
+
+impl Navigator {
+    /// A navigator on the grid `map`, ignoring scan points beyond `range` [m].
+    pub fn new(
+        shared: Arc<Shared>,
+        map: &MapConfig,
+        range: f64,
+        replan_period: f64,
+    ) -> Result<Self, ConfigError> {
+        let cells = |extent: f64| (extent / map.resolution).ceil() as usize;
+        let origin = Vector2::new(map.origin[0], map.origin[1]);
+        let grid = OccupancyGrid::new(
+            origin,
+            map.resolution,
+            cells(map.size[0]),
+            cells(map.size[1]),
+        )?;
+        let planner = GridPlanner::new(&grid, PlannerConfig::new(map.inflation))?;
+        let goal = shared.active_goal.subscribe();
+        Ok(Navigator {
+            shared,
+            grid,
+            planner,
+            path: Vec::with_capacity(MAX_PATH_POINTS),
+            points: Vec::with_capacity(MAX_POINTS),
+            range,
+            replan_period: Duration::from_secs_f64(replan_period),
+            goal,
+            last_scan: None,
+            last_error: None,
+        })
+    }
+
+    /// Runs until the task is dropped.
+    pub async fn run(mut self) {
+        let mut scans = interval(SCAN_PERIOD);
+        scans.set_missed_tick_behavior(MissedTickBehavior::Skip);
+        let mut next_plan = Instant::now();
+        loop {
+            tokio::select! {
+                _ = scans.tick() => {}
+                changed = self.goal.changed() => {
+                    if changed.is_err() {
+                        return;
+                    }
+                    next_plan = Instant::now();
+                    self.last_error = None;
+                }
+            }
+            self.integrate();
+            let goal = *self.goal.borrow();
+            if let Some((seq, goal)) = goal
+                && Instant::now() >= next_plan
+            {
+                next_plan = Instant::now() + self.replan_period;
+                self.plan(seq, Vector2::new(goal.x, goal.y));
+            }
+        }
+    }
+
+    /// Folds the latest scan into the grid, once per scan.
+    fn integrate(&mut self) {
+        let pose = {
+            let snapshot = self.shared.feed.lock();
+            let (Some(at), Some(pose)) = (snapshot.received, snapshot.perception.pose) else {
+                return;
+            };
+            let key = (snapshot.perception.seq, at);
+            if self.last_scan == Some(key) {
+                return;
+            }
+            self.last_scan = Some(key);
+            self.points.clear();
+            self.points.extend(
+                snapshot
+                    .perception
+                    .points
+                    .iter()
+                    .map(|p| Vector2::new(f64::from(p[0]), f64::from(p[1]))),
+            );
+            pose
+        };
+        self.grid.integrate_scan(pose, &self.points, self.range);
+    }
+
+    fn plan(&mut self, seq: u64, goal: Vector2<f64>) {
+        let status = self.shared.status();
+        let Some(start) = self.start(status.localised, status.pose) else {
+            return;
+        };
+        let result = self.planner.plan(&self.grid, start, goal, &mut self.path);
+        match result.map_err(PlanFailure::Plan).and_then(|_| {
+            PathTracker::new(&self.path).map_err(|e| PlanFailure::Path(e.to_string()))
+        }) {
+            Ok(tracker) => {
+                self.last_error = None;
+                let mut slot = self.shared.path.lock();
+                slot.version += 1;
+                slot.seq = seq;
+                slot.path = Some(tracker);
+            }
+            Err(PlanFailure::Plan(e)) => self.report(seq, e),
+            Err(PlanFailure::Path(e)) => self
+                .shared
+                .events
+                .emit(Severity::Warning, format_args!("path unusable: {e}")),
+        }
+    }
+
+    /// The robot's position, or the last perception pose before the loop has one.
+    fn start(&self, localised: bool, pose: Pose) -> Option<Vector2<f64>> {
+        if localised {
+            return Some(Vector2::new(pose.x, pose.y));
+        }
+        let snapshot = self.shared.feed.lock();
+        snapshot.perception.pose.map(|p| Vector2::new(p.x, p.y))
+    }
+
+    /// Reports a planning failure once per kind (the control loop holds without a path).
+    fn report(&mut self, seq: u64, e: PlanError) {
+        if self.last_error.as_ref() != Some(&e) {
+            self.shared
+                .events
+                .emit(Severity::Warning, format_args!("no global path: {e}"));
+            self.last_error = Some(e);
+        }
+        // Drop a path planned for this goal before: it leads into what is now blocked.
+        let mut slot = self.shared.path.lock();
+        slot.version += 1;
+        slot.seq = seq;
+        slot.path = None;
+    }
+}
+
+/// Why a plan could not be delivered.
+enum PlanFailure {
+    Plan(PlanError),
+    Path(String),
+}

@@ -1,0 +1,281 @@
+//! What the daemon's tasks share: the safety latch, live parameters, the navigation goal,
+//! the latest status, the perception feed, the global path and the event queue.
+
+use crate::events::Events;
+use crate::perception_feed::Feed;
+use crate::safety::Safety;
+use serp_core::kinematics::Pose;
+use serp_core::params::{ParamError, ParamId, PlannerParams};
+use serp_core::reference::PathTracker;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, MutexGuard, PoisonError};
+use tokio::sync::watch;
+
+/// Locks `m`, recovering from a poisoned lock (the data is plain values, always consistent).
+pub fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// A navigation goal in the world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Goal {
+    /// Position [m].
+    pub x: f64,
+    /// Position [m].
+    pub y: f64,
+    /// Wanted final heading [rad], if any (reported, not yet enforced: the goal counts as
+    /// reached on position).
+    pub yaw: Option<f64>,
+}
+
+/// What the operator asked of the navigation; each request has a new `seq`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NavRequest {
+    /// Increases with every request.
+    pub seq: u64,
+    /// The request.
+    pub kind: NavKind,
+}
+
+/// A navigation request.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum NavKind {
+    /// Nothing asked yet.
+    None,
+    /// Drive to this goal.
+    Goal(Goal),
+    /// Stop and hold; carries why.
+    Hold(HoldReason),
+}
+
+/// Why the robot holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HoldReason {
+    /// Asked by the operator (mode HOLD).
+    Operator,
+    /// The ground station's heartbeat was lost (`fs_gcs_timeout`).
+    GcsLost,
+}
+
+/// The goal the control loop is driving to, tagged with the request that set it; the
+/// navigator plans for it.
+pub type ActiveGoal = Option<(u64, Goal)>;
+
+/// The control loop's mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// Standing still, no goal.
+    #[default]
+    Hold,
+    /// Driving to a goal.
+    Navigate,
+}
+
+/// The latest state, published by the control loop every tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Status {
+    /// Estimated pose (world frame).
+    pub pose: Pose,
+    /// Whether a pose is known (perception seen).
+    pub localised: bool,
+    /// Measured speed [m/s].
+    pub speed: f64,
+    /// Measured yaw rate [rad/s].
+    pub yaw_rate: f64,
+    /// Commanded control: speed [m/s], steering [rad] or yaw rate [rad/s].
+    pub command: [f64; 2],
+    /// Battery voltage [V].
+    pub battery_v: f64,
+    /// Mode.
+    pub mode: Mode,
+    /// The goal being driven to.
+    pub goal: Option<Goal>,
+    /// Path length left to the goal [m].
+    pub remaining: f64,
+    /// Control ticks run.
+    pub ticks: u64,
+    /// Ticks that took longer than the period.
+    pub overruns: u64,
+    /// Ticks whose MPC solve failed (a stop was commanded instead).
+    pub failed_solves: u64,
+    /// Duration of the last tick's MPC step [ms].
+    pub solve_ms: f64,
+    /// Age of the perception used by the last tick [s].
+    pub perception_age: f64,
+    /// 99th percentile of the tick's compute time over the last 512 ticks [ms].
+    pub tick_p99_ms: f64,
+    /// 99th percentile of the tick's wake-up lateness over the last 512 ticks [ms] (jitter).
+    pub late_p99_ms: f64,
+}
+
+/// Planner parameters that the operator can change while the MPC runs.
+#[derive(Debug)]
+pub struct ParamStore {
+    params: Mutex<PlannerParams>,
+    version: AtomicU64,
+}
+
+impl ParamStore {
+    /// A store holding `params`.
+    pub fn new(params: PlannerParams) -> Self {
+        ParamStore {
+            params: Mutex::new(params),
+            version: AtomicU64::new(0),
+        }
+    }
+
+    /// The current values.
+    pub fn get(&self) -> PlannerParams {
+        *lock(&self.params)
+    }
+
+    /// Bumped on every change.
+    pub fn version(&self) -> u64 {
+        self.version.load(Ordering::Acquire)
+    }
+
+    /// Applies `f` to a copy; keeps the result only if `f` succeeds (then bumps the
+    /// version). Restart-scope parameters are refused: they resize the MPC.
+    pub fn update<R>(
+        &self,
+        f: impl FnOnce(&mut PlannerParams) -> Result<R, ParamError>,
+    ) -> Result<R, ParamError> {
+        let mut guard = lock(&self.params);
+        let mut next = *guard;
+        let result = f(&mut next)?;
+        next.validate()?;
+        if let Some(changed) = restart_scope_change(&guard, &next) {
+            return Err(ParamError::NeedsRestart {
+                name: changed.spec().name,
+            });
+        }
+        if next != *guard {
+            *guard = next;
+            self.version.fetch_add(1, Ordering::AcqRel);
+        }
+        Ok(result)
+    }
+}
+
+/// The first restart-scope parameter that differs between `a` and `b`.
+fn restart_scope_change(a: &PlannerParams, b: &PlannerParams) -> Option<ParamId> {
+    serp_core::params::TABLE
+        .iter()
+        .find(|s| s.scope == serp_core::params::Scope::Restart && a.get(s.id) != b.get(s.id))
+        .map(|s| s.id)
+}
+
+/// The global path handed from the navigator to the control loop by swapping, so that
+/// neither side allocates or frees in the control tick.
+#[derive(Debug, Default)]
+pub struct PathMailbox {
+    slot: Mutex<Delivery>,
+}
+
+/// A path for the goal request `seq`; `version` increases with every delivery.
+#[derive(Debug, Default)]
+pub struct Delivery {
+    /// Increases with every delivered path.
+    pub version: u64,
+    /// The goal request the path was planned for.
+    pub seq: u64,
+    /// The path (after a swap: the control loop's previous path, freed by the navigator).
+    pub path: Option<PathTracker>,
+}
+
+impl PathMailbox {
+    /// The slot, locked.
+    pub fn lock(&self) -> MutexGuard<'_, Delivery> {
+        lock(&self.slot)
+    }
+}
+
+/// Everything the tasks share.
+#[derive(Debug)]
+pub struct Shared {
+    /// Names the robot in dumps and STATUSTEXT.
+    pub robot_id: String,
+    /// Arming and the kill latch.
+    pub safety: Safety,
+    /// Live planner parameters.
+    pub params: ParamStore,
+    /// Operator navigation requests.
+    pub nav: watch::Sender<NavRequest>,
+    /// The goal the control loop is driving to.
+    pub active_goal: watch::Sender<ActiveGoal>,
+    /// Latest status.
+    pub status: Mutex<Status>,
+    /// The perception feed's latest frame.
+    pub feed: Feed,
+    /// Global path delivery.
+    pub path: PathMailbox,
+    /// Operator-visible events.
+    pub events: Events,
+}
+
+impl Shared {
+    /// Shared state for a daemon starting with `params`, armed if `armed`.
+    pub fn new(robot_id: String, params: PlannerParams, armed: bool, events: Events) -> Self {
+        Shared {
+            robot_id,
+            safety: Safety::new(armed),
+            params: ParamStore::new(params),
+            nav: watch::channel(NavRequest {
+                seq: 0,
+                kind: NavKind::None,
+            })
+            .0,
+            active_goal: watch::channel(None).0,
+            status: Mutex::new(Status::default()),
+            feed: Feed::default(),
+            path: PathMailbox::default(),
+            events,
+        }
+    }
+
+    /// The latest status.
+    pub fn status(&self) -> Status {
+        *lock(&self.status)
+    }
+
+    /// Queues a navigation request (replacing any unread one).
+    pub fn request(&self, kind: NavKind) {
+        self.nav.send_modify(|r| {
+            r.seq += 1;
+            r.kind = kind;
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameter_updates_are_all_or_nothing_and_restart_scope_is_refused() {
+        let store = ParamStore::new(PlannerParams::default());
+        store.update(|p| p.set(ParamId::Eta, 2.0)).unwrap();
+        assert_eq!((store.get().eta, store.version()), (2.0, 1));
+        let e = store
+            .update(|p| {
+                p.set(ParamId::QS, 3.0)?;
+                p.set(ParamId::DMax, 99.0)
+            })
+            .unwrap_err();
+        assert!(matches!(e, ParamError::OutOfBounds { .. }), "{e}");
+        assert_eq!(
+            (store.get().q_s, store.version()),
+            (1.0, 1),
+            "nothing applied"
+        );
+        let e = store.update(|p| p.set(ParamId::Horizon, 12.0)).unwrap_err();
+        assert_eq!(
+            e,
+            ParamError::NeedsRestart {
+                name: "MPC_HORIZON"
+            }
+        );
+        store.update(|p| p.set(ParamId::Eta, 2.0)).unwrap();
+        assert_eq!(store.version(), 1, "an unchanged value is not a change");
+    }
+}

@@ -1,0 +1,443 @@
+//! serpd end to end: `serp-sim` (AgileX firmware, vehicle, world, lidar) on a CAN bus,
+//! `serpd run` against it, and a pymavlink ground station (`tests/gcs/gcs.py`) on the
+//! operator link — three processes, real sockets. The vehicle's ground truth comes from the
+//! simulator's stdout, never from the daemon.
+//!
+//! The tests share a lock: each runs a real-time simulator and daemon, and the 2-core CI
+//! machine should not run two at once.
+
+use serde_json::{Value, json};
+use serp_tests::{JsonChild, binary, free_udp_ports, repo};
+use std::path::PathBuf;
+use std::process::Command;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// Hunter 2.0 braking limit [m/s²] (config/sim.toml, vehicle.max_accel).
+const MAX_ACCEL: f64 = 1.0;
+const MAV_CMD_COMPONENT_ARM_DISARM: u32 = 400;
+const MAV_CMD_DO_FLIGHTTERMINATION: u32 = 185;
+const ACCEPTED: i64 = 0;
+const FORCE: f64 = 21196.0;
+
+/// The three processes of one run.
+struct Rig {
+    sim: JsonChild,
+    daemon: std::process::Child,
+    gcs: JsonChild,
+    _dir: TempDir,
+}
+
+/// A scratch directory removed at the end.
+struct TempDir(PathBuf);
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Options of a run.
+struct Setup {
+    bus: Option<String>,
+    armed: bool,
+    fs_gcs_timeout: f64,
+}
+
+impl Default for Setup {
+    fn default() -> Self {
+        Setup {
+            bus: None,
+            armed: false,
+            fs_gcs_timeout: 0.0,
+        }
+    }
+}
+
+/// config/sim.toml with this run's ports and options.
+fn config(setup: &Setup, ports: &[u16], dir: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(repo().join("config/sim.toml")).expect("config/sim.toml");
+    let bus = setup
+        .bus
+        .clone()
+        .unwrap_or_else(|| format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[0], ports[1]));
+    let socket = dir.join("serpd.sock");
+    let swaps = [
+        (
+            "bus = \"udp://127.0.0.1:20000,127.0.0.1:20001\"",
+            format!("bus = \"{bus}\""),
+        ),
+        (
+            "listen = \"127.0.0.1:20010\"",
+            format!("listen = \"127.0.0.1:{}\"", ports[3]),
+        ),
+        (
+            "link = \"udpout:127.0.0.1:14550\"",
+            format!("link = \"udpout:127.0.0.1:{}\"", ports[4]),
+        ),
+        (
+            "control_socket = \"/tmp/serpd-sim.sock\"",
+            format!("control_socket = {:?}", socket.display().to_string()),
+        ),
+        (
+            "arm_at_start = true",
+            format!("arm_at_start = {}", setup.armed),
+        ),
+        (
+            "fs_gcs_timeout = 5.0",
+            format!("fs_gcs_timeout = {}", setup.fs_gcs_timeout),
+        ),
+    ];
+    swaps.iter().fold(text, |text, (from, to)| {
+        assert!(
+            text.contains(from),
+            "config/sim.toml no longer has `{from}`"
+        );
+        text.replace(from, to)
+    })
+}
+
+impl Rig {
+    fn start(setup: Setup) -> Rig {
+        let ports = free_udp_ports(5);
+        let dir =
+            std::env::temp_dir().join(format!("serpd-sil-{}-{}", std::process::id(), ports[0]));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let config_path = dir.join("serpd.toml");
+        std::fs::write(&config_path, config(&setup, &ports, &dir)).expect("write config");
+        let sim_bus = setup
+            .bus
+            .clone()
+            .unwrap_or_else(|| format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[1], ports[0]));
+        let mut sim = Command::new(binary("serp-sim", "serp-sim"));
+        sim.args(["--bus", &sim_bus, "--state-period", "0.05", "--scenario"])
+            .arg(repo().join("sim-hil/scenarios/corridor.toml"))
+            .args([
+                "--feed",
+                &format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[2], ports[3]),
+            ]);
+        let sim = JsonChild::spawn(sim);
+        let mut gcs = Command::new("python3");
+        gcs.arg(repo().join("tests/gcs/gcs.py"))
+            .arg(ports[4].to_string());
+        let gcs = JsonChild::spawn(gcs);
+        assert!(
+            gcs.wait_for(Duration::from_secs(20), |v| v["ready"] == true)
+                .is_some(),
+            "the pymavlink ground station did not start (pip install -r scripts/requirements-test.txt)"
+        );
+        let daemon = Command::new(binary("serpd", "serpd"))
+            .args(["run", "--config"])
+            .arg(&config_path)
+            .spawn()
+            .expect("spawn serpd");
+        let mut rig = Rig {
+            sim,
+            daemon,
+            gcs,
+            _dir: TempDir(dir),
+        };
+        let hb = rig.ask(json!({"op": "wait_heartbeat", "timeout": 15.0}));
+        assert_eq!(hb["ok"], true, "no heartbeat from serpd: {hb}");
+        rig
+    }
+
+    /// Sends one command to the ground station and returns its reply.
+    fn ask(&mut self, request: Value) -> Value {
+        let op = request["op"].clone();
+        self.gcs.say(&request.to_string());
+        let (_, reply) = self
+            .gcs
+            .wait_for(Duration::from_secs(30), |v| v["reply"] == op)
+            .unwrap_or_else(|| panic!("no reply from the ground station to {request}"));
+        assert!(reply.get("error").is_none(), "{request} → {reply}");
+        reply
+    }
+
+    fn command(&mut self, cmd: u32, p1: f64, p2: f64) -> Value {
+        self.ask(json!({"op": "command", "cmd": cmd, "p1": p1, "p2": p2}))
+    }
+
+    fn goal(&mut self, x: f64, y: f64) -> bool {
+        // LOCAL_NED: north = x, east = −y.
+        self.ask(json!({"op": "goal", "x": x, "y": -y}))["echoed"] == true
+    }
+
+    /// Waits for a STATUSTEXT containing `contains`; fails with every text seen so far.
+    fn expect_text(&mut self, contains: &str, timeout: f64) {
+        let reply = self.ask(json!({"op": "wait_text", "contains": contains, "timeout": timeout}));
+        assert_eq!(
+            reply["found"], true,
+            "no STATUSTEXT with {contains:?} within {timeout} s: {reply}"
+        );
+    }
+
+    /// The next ground-truth line satisfying `want` within `limit`.
+    fn truth(&self, limit: f64, want: impl FnMut(&Value) -> bool) -> Option<(Instant, Value)> {
+        self.sim.wait_for(Duration::from_secs_f64(limit), want)
+    }
+
+    /// The latest ground-truth line.
+    fn now(&self) -> Value {
+        self.truth(1.0, |_| true)
+            .expect("the simulator prints ground truth")
+            .1
+    }
+}
+
+impl Drop for Rig {
+    fn drop(&mut self) {
+        let _ = self.daemon.kill();
+        let _ = self.daemon.wait();
+    }
+}
+
+fn x(v: &Value) -> f64 {
+    v["pose"][0].as_f64().unwrap_or(f64::NAN)
+}
+
+fn speed(v: &Value) -> f64 {
+    v["speed"].as_f64().unwrap_or(f64::NAN)
+}
+
+/// Waits until the vehicle moves faster than `v` [m/s]; returns that line.
+fn moving(rig: &Rig, v: f64, limit: f64) -> Value {
+    rig.truth(limit, |s| speed(s) > v)
+        .unwrap_or_else(|| panic!("the vehicle never exceeded {v} m/s: {}", rig.now()))
+        .1
+}
+
+/// Asserts that the vehicle stays where it is for `seconds`.
+fn stays_stopped(rig: &Rig, seconds: f64, why: &str) {
+    let start = rig.now();
+    let end = Instant::now() + Duration::from_secs_f64(seconds);
+    while Instant::now() < end {
+        let s = rig.now();
+        assert!(
+            speed(&s).abs() < 1e-3 && (x(&s) - x(&start)).abs() < 0.02,
+            "{why}: the vehicle moved: {s}"
+        );
+    }
+}
+
+#[test]
+fn parameters_goal_kill_and_explicit_arm() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut rig = Rig::start(Setup::default());
+    let hb = rig.ask(json!({"op": "wait_heartbeat"}));
+    assert_eq!(
+        (hb["type"].as_i64(), hb["autopilot"].as_i64()),
+        (Some(10), Some(0)),
+        "{hb}"
+    );
+    assert_eq!(
+        (hb["system"].as_i64(), hb["component"].as_i64()),
+        (Some(1), Some(1))
+    );
+    assert_eq!(hb["armed"], false, "a real robot starts disarmed");
+
+    // The whole parameter table, count and indices right.
+    let params = rig.ask(json!({"op": "params"}));
+    let count = serp_core::params::TABLE.len();
+    assert_eq!(params["count"].as_u64(), Some(count as u64), "{params}");
+    let indices: Vec<u64> = (0..count as u64).collect();
+    assert_eq!(params["indices"], json!(indices), "{params}");
+    for spec in &serp_core::params::TABLE {
+        let value = params["values"][spec.name].as_f64();
+        assert_eq!(value, Some(f64::from(spec.default as f32)), "{}", spec.name);
+    }
+
+    // A live change reaches the planner; bad values are refused and the old value echoed.
+    let set = rig.ask(json!({"op": "set", "name": "MPC_ETA", "value": 1.5}));
+    assert_eq!(set["echo"].as_f64(), Some(1.5));
+    rig.expect_text("planner uses params v1", 3.0);
+    let set = rig.ask(json!({"op": "set", "name": "MPC_ETA", "value": 1e9}));
+    assert_eq!(
+        set["echo"].as_f64(),
+        Some(1.5),
+        "rejected: the old value is echoed"
+    );
+    rig.expect_text("outside [0, 100]", 3.0);
+    let read = rig.ask(json!({"op": "params"}));
+    assert_eq!(read["values"]["MPC_ETA"].as_f64(), Some(1.5));
+
+    // Disarmed: a goal is refused and nothing moves.
+    assert!(
+        !rig.goal(16.0, 0.0),
+        "a goal while disarmed must not be accepted"
+    );
+    rig.expect_text("goal refused: not armed", 3.0);
+    stays_stopped(&rig, 1.0, "disarmed");
+
+    // Arm, drive, kill mid-run.
+    assert_eq!(
+        rig.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)["result"],
+        ACCEPTED
+    );
+    assert!(
+        rig.goal(16.0, 0.0),
+        "goal echoed in POSITION_TARGET_LOCAL_NED"
+    );
+    let fast = moving(&rig, 0.6, 20.0);
+    let kill = rig.command(MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE);
+    assert_eq!(kill["result"], ACCEPTED, "{kill}");
+    let killed_at = Instant::now();
+    let v0 = speed(&rig.now()).max(speed(&fast));
+    let brake = v0 / MAX_ACCEL;
+    let (stopped_at, _) = rig
+        .truth(brake + 1.0, |s| speed(s).abs() < 1e-3)
+        .expect("the vehicle stops after a kill");
+    let took = stopped_at.duration_since(killed_at).as_secs_f64();
+    assert!(
+        took <= brake + 0.35,
+        "stopped {took:.2} s after the kill; braking takes {brake:.2} s"
+    );
+    rig.expect_text("KILL forced: operator kill", 3.0);
+
+    // Latched: repeated kills are re-acknowledged, goals refused, nothing moves.
+    assert_eq!(
+        rig.command(MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0)["result"],
+        ACCEPTED
+    );
+    for _ in 0..3 {
+        assert!(!rig.goal(15.0, 0.0));
+    }
+    stays_stopped(&rig, 2.0, "after a kill and repeated goals");
+    let hb = rig.ask(json!({"op": "wait_heartbeat"}));
+    assert_eq!(hb["armed"], false);
+
+    // Arming alone does not resume; a new goal does.
+    assert_eq!(
+        rig.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)["result"],
+        ACCEPTED
+    );
+    stays_stopped(&rig, 1.0, "armed again but no new goal");
+    assert!(rig.goal(16.0, 0.0));
+    let reached = rig
+        .truth(40.0, |s| x(s) > 15.6 && speed(s).abs() < 1e-3)
+        .map(|(_, s)| s)
+        .unwrap_or_else(|| panic!("goal not reached: {}", rig.now()));
+    assert_eq!(reached["collided"], false, "{reached}");
+    rig.expect_text("goal reached", 3.0);
+
+    // Flight termination latches for good.
+    assert_eq!(
+        rig.command(MAV_CMD_DO_FLIGHTTERMINATION, 1.0, 0.0)["result"],
+        ACCEPTED
+    );
+    assert_ne!(
+        rig.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)["result"],
+        ACCEPTED
+    );
+    let hb = rig.ask(json!({"op": "wait_heartbeat"}));
+    assert_eq!(
+        hb["system_status"].as_i64(),
+        Some(8),
+        "MAV_STATE_FLIGHT_TERMINATION: {hb}"
+    );
+}
+
+#[test]
+fn gcs_loss_holds_and_feedback_loss_stops() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut rig = Rig::start(Setup {
+        armed: true,
+        fs_gcs_timeout: 1.5,
+        ..Setup::default()
+    });
+    assert!(rig.goal(15.0, 0.0));
+    moving(&rig, 0.5, 20.0);
+    rig.ask(json!({"op": "silence", "on": true}));
+    rig.expect_text("GCS lost", 5.0);
+    rig.truth(3.0, |s| speed(s).abs() < 1e-3)
+        .expect("GCS loss holds the vehicle");
+    rig.ask(json!({"op": "silence", "on": false}));
+    rig.expect_text("GCS heartbeat back", 4.0);
+    stays_stopped(&rig, 1.0, "GCS back: still holding");
+
+    // Base feedback cut: freeze the simulator for 0.5 s.
+    assert!(rig.goal(15.0, 0.0));
+    moving(&rig, 0.3, 20.0);
+    let pid = rig.sim_pid();
+    signal(pid, "STOP");
+    std::thread::sleep(Duration::from_millis(500));
+    signal(pid, "CONT");
+    rig.expect_text("base feedback lost: stopped", 5.0);
+    rig.truth(3.0, |s| speed(s).abs() < 1e-3)
+        .expect("lost feedback stops the vehicle");
+    stays_stopped(&rig, 1.0, "feedback back: still latched");
+}
+
+#[test]
+fn a_dead_daemon_is_stopped_by_the_base_watchdog() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut rig = Rig::start(Setup {
+        armed: true,
+        ..Setup::default()
+    });
+    assert!(rig.goal(15.0, 0.0));
+    let fast = moving(&rig, 0.6, 20.0);
+    rig.daemon.kill().expect("SIGKILL serpd");
+    let killed_at = Instant::now();
+    let brake = speed(&fast) / MAX_ACCEL;
+    let (at, s) = rig
+        .truth(brake + 2.0, |s| speed(s).abs() < 1e-3)
+        .expect("the watchdog stops the vehicle");
+    let took = at.duration_since(killed_at).as_secs_f64();
+    assert!(
+        took <= 0.5 + brake + 0.3,
+        "stopped {took:.2} s after SIGKILL"
+    );
+    assert_ne!(s["errors"].as_u64(), Some(0), "watchdog error bit: {s}");
+}
+
+#[test]
+fn hostile_operator_input_is_ignored_and_the_daemon_keeps_running() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut rig = Rig::start(Setup {
+        armed: true,
+        ..Setup::default()
+    });
+    let before = rig.ask(json!({"op": "wait_heartbeat"}))["count"]
+        .as_u64()
+        .unwrap_or(0);
+    let sent = rig.ask(json!({"op": "garbage"}));
+    assert!(sent["random"].as_u64() > Some(100), "{sent}");
+    rig.expect_text("target refused: not finite", 3.0);
+    for (name, value) in [("MPC_ETA", f64::NAN), ("MPC_Q_S", -1.0), ("MPC_D_MAX", 1e6)] {
+        // As text: JSON has no NaN.
+        let set = rig.ask(json!({"op": "set", "name": name, "value": value.to_string()}));
+        let default = serp_core::params::ParamId::find(name).map(|id| id.spec().default);
+        assert_eq!(set["echo"].as_f64(), default, "{name} = {value}: {set}");
+    }
+    std::thread::sleep(Duration::from_millis(2500));
+    let hb = rig.ask(json!({"op": "wait_heartbeat"}));
+    assert!(
+        hb["count"].as_u64().unwrap_or(0) >= before + 2,
+        "heartbeats go on: {hb}"
+    );
+    assert_eq!(hb["armed"], true, "no garbage disarmed it: {hb}");
+    let texts = rig.ask(json!({"op": "texts"}));
+    assert!(
+        !texts.to_string().contains("KILL"),
+        "a corrupted or misaddressed disarm killed: {texts}"
+    );
+    assert!(rig.goal(8.0, 0.0), "still takes goals");
+    moving(&rig, 0.3, 20.0);
+}
+
+impl Rig {
+    fn sim_pid(&self) -> u32 {
+        self.sim.id()
+    }
+}
+
+fn signal(pid: u32, sig: &str) {
+    let status = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status()
+        .expect("run kill");
+    assert!(status.success(), "kill -{sig} {pid}");
+}
