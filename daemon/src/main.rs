@@ -11,7 +11,6 @@
 
 use clap::{Parser, Subcommand};
 use serpd::config::{self, Config, LogFormat};
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -72,7 +71,7 @@ fn run(path: &std::path::Path, log_format: Option<LogFormat>) -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
-    init_logging(log_format.unwrap_or(config.log.format));
+    serp_hal::logging::init(log_format.unwrap_or(config.log.format) == LogFormat::Json);
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -91,20 +90,5 @@ fn run(path: &std::path::Path, log_format: Option<LogFormat>) -> ExitCode {
             eprintln!("serpd: {e}");
             ExitCode::FAILURE
         }
-    }
-}
-
-/// Logs to stderr: text (no ANSI colours unless a terminal; journald adds timestamps of its
-/// own) or JSON lines.
-fn init_logging(format: LogFormat) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_writer(std::io::stderr);
-    match format {
-        LogFormat::Json => builder.json().init(),
-        LogFormat::Text => builder.init(),
     }
 }

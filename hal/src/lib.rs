@@ -11,4 +11,5 @@
 pub mod agilex;
 pub mod base;
 pub mod can;
+pub mod logging;
 pub mod perception;

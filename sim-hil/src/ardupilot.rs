@@ -15,6 +15,10 @@
 //!   that the refusal can be tested on its own.)
 //! - GUID_TIMEOUT: no accepted target for [`GUID_TIMEOUT`] → stop. Leaving GUIDED or
 //!   disarming stops too; MANUAL and HOLD hold still (the sticks are centred).
+//! - Injections stand for what happens on the vehicle's side: the pilot's mode switch
+//!   ([`ArduRover::pilot_takeover`], [`ArduRover::pilot_release`]), a disarm, and the
+//!   emergency stop ([`ArduRover::emergency_stop`]). ArduPilot has no E-stop message: the
+//!   emergency stop of a Rover is a disarm, and arming is refused while it is held.
 //! - The vehicle follows vx [m/s] and yaw rate: a bicycle steers δ = atan(ω·L/v), clamped to
 //!   its limit (kept while v ≈ 0); a diff-drive takes ω directly.
 //!
@@ -94,6 +98,7 @@ pub struct ArduRover {
     armed: bool,
     origin_set: bool,
     arming_allowed: bool,
+    estop: bool,
     heartbeat_muted: bool,
     target: Option<Target>,
     steer: f64,
@@ -118,6 +123,7 @@ impl ArduRover {
             armed: false,
             origin_set: true,
             arming_allowed: true,
+            estop: false,
             heartbeat_muted: false,
             target: None,
             steer: 0.0,
@@ -195,7 +201,7 @@ impl ArduRover {
     }
 
     fn arm_disarm(&mut self, param1: f32) -> MavResult {
-        if param1 == 1.0 && !self.arming_allowed {
+        if param1 == 1.0 && (!self.arming_allowed || self.estop) {
             return MavResult::MAV_RESULT_FAILED;
         }
         if param1 == 1.0 || param1 == 0.0 {
@@ -374,6 +380,21 @@ impl ArduRover {
         self.target = None;
     }
 
+    /// Injection: the emergency stop is pressed (`true`: the rover disarms and refuses to
+    /// arm) or released (`false`: arming is allowed again; the rover stays disarmed until it
+    /// is armed).
+    pub fn emergency_stop(&mut self, held: bool) {
+        self.estop = held;
+        if held {
+            self.disarm();
+        }
+    }
+
+    /// Whether the emergency stop is held.
+    pub fn emergency_stop_held(&self) -> bool {
+        self.estop
+    }
+
     /// Whether the EKF has an origin; without one GUIDED targets are ignored.
     pub fn set_origin(&mut self, set: bool) {
         self.origin_set = set;
@@ -397,6 +418,16 @@ impl ArduRover {
     /// The current Rover custom mode.
     pub fn mode(&self) -> u32 {
         self.mode
+    }
+
+    /// The current mode's name as ArduPilot spells it ("MANUAL", "HOLD", "GUIDED").
+    pub fn mode_name(&self) -> &'static str {
+        match self.mode {
+            MANUAL => "MANUAL",
+            HOLD => "HOLD",
+            GUIDED => "GUIDED",
+            _ => "UNKNOWN",
+        }
     }
 
     /// Whether armed.
@@ -486,13 +517,15 @@ pub async fn run(address: &str, rover: Arc<Mutex<ArduRover>>) -> io::Result<()> 
     serve(connect(address).await?, rover).await
 }
 
-async fn connect(address: &str) -> io::Result<Arc<AsyncConnection<MavMessage>>> {
+/// Opens the MAVLink connection string `address` (MAVLink 1 and 2 are both received).
+pub(crate) async fn connect(address: &str) -> io::Result<Link> {
     let mut connection = mavlink::connect_async::<MavMessage>(address).await?;
     connection.set_allow_recv_any_version(true);
     Ok(Arc::new(connection))
 }
 
-type Link = Arc<AsyncConnection<MavMessage>>;
+/// The autopilot's end of a MAVLink connection.
+pub(crate) type Link = Arc<AsyncConnection<MavMessage>>;
 
 async fn serve(connection: Link, rover: Arc<Mutex<ArduRover>>) -> io::Result<()> {
     let start = Instant::now();
@@ -507,7 +540,7 @@ fn lock(rover: &Mutex<ArduRover>) -> MutexGuard<'_, ArduRover> {
 }
 
 /// Sends `messages` as the autopilot; `Ok(false)` if the link had no peer to send to yet.
-async fn send_all(connection: &Link, messages: &[MavMessage]) -> io::Result<bool> {
+pub(crate) async fn send_all(connection: &Link, messages: &[MavMessage]) -> io::Result<bool> {
     let header = MavHeader {
         system_id: u32::from(SYSTEM_ID),
         component_id: COMPONENT_ID,
@@ -524,22 +557,13 @@ async fn send_all(connection: &Link, messages: &[MavMessage]) -> io::Result<bool
     Ok(delivered)
 }
 
-async fn receive_loop(
-    connection: Link,
-    rover: Arc<Mutex<ArduRover>>,
-    start: Instant,
-) -> io::Result<()> {
+/// The next message that parses (others are skipped); fails after [`MAX_READ_ERRORS`]
+/// read errors in a row.
+pub(crate) async fn receive_message(connection: &Link) -> io::Result<MavMessage> {
     let mut errors = 0u32;
-    let mut replies = Vec::new();
     loop {
         match connection.try_recv().await {
-            Ok((_, message)) => {
-                errors = 0;
-                let now = start.elapsed().as_secs_f64();
-                lock(&rover).on_message(now, &message, &mut replies);
-                send_all(&connection, &replies).await?;
-                replies.clear();
-            }
+            Ok((_, message)) => return Ok(message),
             Err(MessageReadError::Parse(_)) => {}
             Err(MessageReadError::Io(e)) => {
                 errors += 1;
@@ -549,6 +573,21 @@ async fn receive_loop(
                 sleep(Duration::from_millis(10)).await;
             }
         }
+    }
+}
+
+async fn receive_loop(
+    connection: Link,
+    rover: Arc<Mutex<ArduRover>>,
+    start: Instant,
+) -> io::Result<()> {
+    let mut replies = Vec::new();
+    loop {
+        let message = receive_message(&connection).await?;
+        let now = start.elapsed().as_secs_f64();
+        lock(&rover).on_message(now, &message, &mut replies);
+        send_all(&connection, &replies).await?;
+        replies.clear();
     }
 }
 
@@ -748,6 +787,27 @@ mod tests {
         );
         assert_eq!(results(&out), [MavResult::MAV_RESULT_FAILED; 2]);
         assert_eq!((r.mode(), r.armed()), (MANUAL, false));
+    }
+
+    #[test]
+    fn the_emergency_stop_disarms_and_refuses_arming_until_released() {
+        let mut r = guided_and_armed();
+        assert_eq!(r.mode_name(), "GUIDED");
+        r.emergency_stop(true);
+        assert!(!r.armed() && r.emergency_stop_held());
+        let mut out = Vec::new();
+        let arm = command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0);
+        r.on_message(0.0, &arm, &mut out);
+        r.emergency_stop(false);
+        assert!(!r.armed(), "releasing does not arm");
+        r.on_message(0.0, &arm, &mut out);
+        assert_eq!(
+            results(&out),
+            [MavResult::MAV_RESULT_FAILED, MavResult::MAV_RESULT_ACCEPTED]
+        );
+        assert!(r.armed());
+        r.pilot_takeover();
+        assert_eq!(r.mode_name(), "MANUAL");
     }
 
     #[test]

@@ -7,9 +7,10 @@
 //! [`world`] is the 2-D world it drives in (walls, doors, boxes, tagged objects) with ray
 //! casting, clearance, footprint collision and object visibility; [`lidar`] scans that
 //! world with seeded noise; [`scenario`] reads a TOML scenario (vehicle, start, lidar,
-//! world, timed events) and replays its events. [`runtime`] runs all of it in real time on a
-//! CAN transport with a perception feed: the `serp-sim` binary. [`ardupilot`] is ArduPilot
-//! Rover behind a MAVLink link (GUIDED velocity targets, GUID_TIMEOUT, takeover injections).
+//! world, timed events) and replays its events. [`ardupilot`] is ArduPilot Rover behind a
+//! MAVLink link (GUIDED velocity targets, GUID_TIMEOUT, takeover injections). [`runtime`] runs
+//! all of it in real time — the AgileX firmware on a CAN transport or the Rover on a MAVLink
+//! link — with a perception feed: the `serp-sim` binary.
 
 pub mod ardupilot;
 pub mod firmware;

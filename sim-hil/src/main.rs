@@ -1,19 +1,26 @@
-//! `serp-sim`: the simulated AgileX base, world and lidar on the other end of a CAN bus.
+//! `serp-sim`: the simulated base, world and lidar on the other end of serp's wires — an
+//! AgileX base on a CAN bus (`--bus`) or an ArduPilot Rover on a MAVLink link (`--mavlink`);
+//! exactly one of the two is required.
 //!
 //! ```text
-//! serp-sim --scenario sim-hil/scenarios/corridor.toml --bus udp://127.0.0.1:20001,127.0.0.1:20000 \
-//!          [--feed udp://127.0.0.1:20011,127.0.0.1:20010] [--rate 200] [--duration 30] \
-//!          [--log-format text|json] [--no-stdin]
+//! serp-sim --scenario sim-hil/scenarios/corridor.toml \
+//!          (--bus udp://127.0.0.1:20001,127.0.0.1:20000 | --mavlink udpin:127.0.0.1:14560) \
+//!          [--vehicle config/hunter2.toml] [--feed udp://127.0.0.1:20011,127.0.0.1:20010] \
+//!          [--rate 200] [--duration 30] [--state-period 0.1] [--log-format text|json] [--no-stdin]
 //! ```
 //!
-//! Ground truth goes to stdout as JSON lines; logs go to stderr. Exit code 2: bad arguments or
-//! scenario (the message names the file and line); 1: the bus or feed failed.
+//! `--vehicle` replaces the scenario's vehicle profile with the `[vehicle]` table of a TOML
+//! file (other tables in it are ignored). Ground truth goes to stdout as JSON lines; logs go to
+//! stderr. Injections on stdin: `estop on|off`, `rc on|off`, `quit`. On the Rover, `rc on|off`
+//! is the pilot's mode switch (MANUAL, back to GUIDED); ArduPilot has no E-stop frame, so
+//! `estop on` is the emergency stop of a Rover, a disarm (arming is refused until `estop off`).
+//! Exit code 2: bad arguments, scenario or vehicle file (the message names the file, line and
+//! field); 1: the bus, the MAVLink link or the feed failed.
 
 use clap::Parser;
 use serp_hal::can::TransportSpec;
-use serp_sim::runtime::{self, Options};
-use serp_sim::scenario::Scenario;
-use std::io::IsTerminal;
+use serp_sim::runtime::{self, Link, Options};
+use serp_sim::scenario::{self, Scenario};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,15 +30,17 @@ use std::process::ExitCode;
 #[command(
     name = "serp-sim",
     version,
-    about = "Simulated AgileX base, world and lidar"
+    about = "Simulated AgileX base (CAN) or ArduPilot Rover (MAVLink), world and lidar"
 )]
 struct Args {
     /// Scenario file (TOML).
     #[arg(long)]
     scenario: PathBuf,
-    /// CAN bus: an interface (vcan0, can0) or udp://LOCAL,REMOTE (cannelloni format).
-    #[arg(long)]
-    bus: String,
+    #[command(flatten)]
+    link: LinkArgs,
+    /// Vehicle file (TOML): its [vehicle] table replaces the scenario's profile.
+    #[arg(long, value_name = "PATH")]
+    vehicle: Option<PathBuf>,
     /// Perception feed: udp://LOCAL,REMOTE.
     #[arg(long)]
     feed: Option<String>,
@@ -52,9 +61,23 @@ struct Args {
     no_stdin: bool,
 }
 
+/// The link to the host: exactly one of `--bus` and `--mavlink`.
+#[derive(clap::Args, Debug)]
+#[group(required = true, multiple = false)]
+struct LinkArgs {
+    /// AgileX base on a CAN bus: an interface (vcan0, can0) or udp://LOCAL,REMOTE
+    /// (cannelloni format). Exactly one of --bus and --mavlink.
+    #[arg(long)]
+    bus: Option<String>,
+    /// ArduPilot Rover on a MAVLink connection string (udpin:IP:PORT, udpout:IP:PORT or
+    /// serial:DEVICE:BAUD). Exactly one of --bus and --mavlink.
+    #[arg(long, value_name = "ADDRESS")]
+    mavlink: Option<String>,
+}
+
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_logging(&args.log_format);
+    serp_hal::logging::init(args.log_format == "json");
     let (scenario, options) = match setup(&args) {
         Ok(ok) => ok,
         Err(message) => {
@@ -82,7 +105,10 @@ fn main() -> ExitCode {
 }
 
 fn setup(args: &Args) -> Result<(Scenario, Options), String> {
-    let scenario = Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
+    let mut scenario = Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
+    if let Some(path) = &args.vehicle {
+        scenario.profile = scenario::load_vehicle(path).map_err(|e| e.to_string())?;
+    }
     if !(args.rate.is_finite() && args.rate >= 100.0) {
         return Err(format!("--rate {} must be at least 100 Hz", args.rate));
     }
@@ -96,7 +122,7 @@ fn setup(args: &Args) -> Result<(Scenario, Options), String> {
     Ok((
         scenario,
         Options {
-            bus: args.bus.clone(),
+            link: link(&args.link)?,
             feed,
             rate: args.rate,
             duration: args.duration,
@@ -106,24 +132,22 @@ fn setup(args: &Args) -> Result<(Scenario, Options), String> {
     ))
 }
 
+/// The link chosen on the command line; a MAVLink address must name a known protocol.
+fn link(args: &LinkArgs) -> Result<Link, String> {
+    match (&args.bus, &args.mavlink) {
+        (Some(bus), None) => Ok(Link::Can(bus.clone())),
+        (None, Some(address)) => match mavlink::ConnectionAddress::parse_address(address) {
+            Ok(_) => Ok(Link::Mavlink(address.clone())),
+            Err(e) => Err(format!("--mavlink {address}: {e}")),
+        },
+        _ => Err("exactly one of --bus and --mavlink is required".into()),
+    }
+}
+
 fn feed_addresses(spec: &str) -> Result<(SocketAddr, SocketAddr), String> {
     match TransportSpec::parse(spec) {
         Ok(TransportSpec::Udp { local, remote }) => Ok((local, remote)),
         Ok(_) => Err(format!("--feed {spec}: must be udp://LOCAL,REMOTE")),
         Err(e) => Err(format!("--feed: {e}")),
-    }
-}
-
-fn init_logging(format: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_writer(std::io::stderr);
-    if format == "json" {
-        builder.json().init();
-    } else {
-        builder.init();
     }
 }

@@ -1,5 +1,6 @@
 //! Simulation scenarios in TOML: the vehicle, its start pose, the lidar, the world and a
-//! script of timed events.
+//! script of timed events; and vehicle files ([`load_vehicle`]), whose `[vehicle]` table
+//! replaces a scenario's profile.
 //!
 //! # Format
 //!
@@ -161,22 +162,39 @@ impl Scenario {
 
     /// Reads and parses the scenario file at `path`.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
-        let path = path.as_ref();
-        let file = path.display().to_string();
-        match std::fs::read_to_string(path) {
-            Ok(text) => Self::from_toml(&text, &file),
-            Err(e) => Err(ScenarioError {
-                file,
-                line: None,
-                field: String::new(),
-                message: e.to_string(),
-            }),
-        }
+        let (text, file) = read(path.as_ref())?;
+        Self::from_toml(&text, &file)
     }
 
     /// A queue of this scenario's events, none fired yet.
     pub fn event_queue(&self) -> EventQueue {
         EventQueue::new(self.events.clone())
+    }
+}
+
+/// Reads the `[vehicle]` table of the TOML file at `path`: a [`VehicleProfile`] in
+/// `serp_core::vehicle`'s format. Other tables are ignored (a daemon config file carries this
+/// table among others). Errors name the file, the line when known and the field.
+pub fn load_vehicle(path: impl AsRef<Path>) -> Result<VehicleProfile, ScenarioError> {
+    let (text, file) = read(path.as_ref())?;
+    let src = Source {
+        text: &text,
+        file: &file,
+    };
+    src.deserialize::<VehicleFile>().map(|f| f.vehicle)
+}
+
+/// The text of the file at `path` and its name for error messages.
+fn read(path: &Path) -> Result<(String, String), ScenarioError> {
+    let file = path.display().to_string();
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok((text, file)),
+        Err(e) => Err(ScenarioError {
+            file,
+            line: None,
+            field: String::new(),
+            message: e.to_string(),
+        }),
     }
 }
 
@@ -259,6 +277,12 @@ impl EventQueue {
     pub fn applied(&self) -> &[Applied] {
         &self.applied
     }
+}
+
+/// A vehicle file: its `[vehicle]` table; other tables are not read.
+#[derive(Deserialize)]
+struct VehicleFile {
+    vehicle: VehicleProfile,
 }
 
 /// The file as written, before the semantic checks.

@@ -1,12 +1,13 @@
 //! Scenario files: the samples parse and play out, errors name the file, line and field,
-//! and the event queue fires each event once, in time order.
+//! and the event queue fires each event once, in time order. Vehicle files: the `[vehicle]`
+//! table among others.
 
 use std::path::PathBuf;
 
 use nalgebra::Vector2;
 use serp_core::kinematics::{Kinematics, Pose};
 use serp_sim::lidar::Lidar;
-use serp_sim::scenario::{Event, EventQueue, Scenario, ScenarioError, TimedEvent};
+use serp_sim::scenario::{Event, EventQueue, Scenario, ScenarioError, TimedEvent, load_vehicle};
 use serp_sim::vehicle::VehicleProfile;
 use serp_sim::world::{BoxObstacle, Object, World, WorldError};
 
@@ -361,4 +362,41 @@ fn the_format_example_in_the_module_doc_parses() {
     assert_eq!(full, serp_sim::lidar::LidarConfig::default());
     assert_eq!(s.events.len(), 3);
     assert!(s.world.object("ball1").is_some_and(|o| o.solid));
+}
+
+#[test]
+fn a_vehicle_file_gives_its_vehicle_table_and_errors_name_file_line_and_field() {
+    let dir = std::env::temp_dir().join(format!("serp-vehicle-file-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A daemon config: the vehicle among tables the simulator does not read.
+    let table = toml::to_string(&VehicleProfile::scout_mini()).unwrap();
+    let write = |name: &str, vehicle: &str| {
+        let path = dir.join(name);
+        let text = format!("[daemon]\nrate = 20\n\n[vehicle]\n{vehicle}\n[mpc]\nq_s = 1.0\n");
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let scout = load_vehicle(write("scout-mini.toml", &table)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(scout, VehicleProfile::scout_mini());
+
+    let typo = load_vehicle(write("typo.toml", &table.replace("max_speed", "max_sped")));
+    let e = typo.unwrap_err();
+    assert!(e.file.ends_with("typo.toml"), "{e}");
+    assert_eq!(e.field, "vehicle.max_sped");
+    assert!(e.line.is_some_and(|l| l > 4), "the key's line: {e}");
+    let negative = table.replace("max_accel = 1.5", "max_accel = -1.5");
+    let e = load_vehicle(write("negative.toml", &negative)).unwrap_err();
+    assert_eq!((e.line, e.field.as_str()), (Some(4), "vehicle"), "{e}");
+    assert!(e.message.contains("max_accel = -1.5"), "{e}");
+    let e = load_vehicle(write("none.toml", "")).unwrap_err();
+    assert!(e.to_string().contains("missing field `kinematics`"), "{e}");
+    std::fs::write(dir.join("other.toml"), "[mpc]\nq_s = 1.0\n").unwrap();
+    let e = load_vehicle(dir.join("other.toml")).unwrap_err();
+    assert!(e.message.contains("missing field `vehicle`"), "{e}");
+    let e = load_vehicle(dir.join("absent.toml")).unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with(&dir.join("absent.toml").display().to_string())
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }

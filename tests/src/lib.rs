@@ -1,6 +1,8 @@
 //! Harness for the cross-process tests: builds and spawns the project's binaries, reads their
-//! JSON output, and picks free loopback ports.
+//! JSON output, picks free loopback ports, and drives a base.
 
+use serp_core::kinematics::Control;
+use serp_hal::base::{Base, Health};
 use std::io::{BufRead, BufReader, Write};
 use std::net::UdpSocket;
 use std::path::PathBuf;
@@ -56,6 +58,28 @@ pub fn free_udp_ports(n: usize) -> Vec<u16> {
         .iter()
         .map(|s| s.local_addr().expect("local addr").port())
         .collect()
+}
+
+/// How often [`spawn_on_free_ports`] tries before giving up.
+const SPAWN_ATTEMPTS: usize = 3;
+
+/// Spawns the child that `command` makes for `n` free UDP ports and waits up to `limit` for
+/// its first stdout line. A child that exits first — one of its ports was taken between
+/// picking and binding; its stderr says so — is tried again on new ports, three times at
+/// most. Returns the child, its ports and its first line.
+pub fn spawn_on_free_ports(
+    n: usize,
+    limit: Duration,
+    command: impl Fn(&[u16]) -> Command,
+) -> (JsonChild, Vec<u16>, serde_json::Value) {
+    for _ in 0..SPAWN_ATTEMPTS {
+        let ports = free_udp_ports(n);
+        let child = JsonChild::spawn(command(&ports));
+        if let Some((_, first)) = child.wait_for(limit, |_| true) {
+            return (child, ports, first);
+        }
+    }
+    panic!("the child printed nothing in {SPAWN_ATTEMPTS} attempts on free ports");
 }
 
 /// A child process whose stdout lines are JSON values, read on a thread.
@@ -128,5 +152,30 @@ impl Drop for JsonChild {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+}
+
+/// A number field of a JSON line; NaN if it is missing or not a number.
+pub fn field(v: &serde_json::Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or(f64::NAN)
+}
+
+/// Waits until `base`'s health is `want`; fails the test after `limit`.
+pub async fn wait_health(base: &impl Base, want: Health, limit: Duration) {
+    let mut h = base.health();
+    let reached = tokio::time::timeout(limit, h.wait_for(|h| *h == want)).await;
+    assert!(
+        reached.is_ok(),
+        "health never became {want:?}: {:?}",
+        *base.health().borrow()
+    );
+}
+
+/// Commands `setpoint` to `base` every 20 ms for `seconds` [s].
+pub async fn drive(base: &impl Base, setpoint: Control, seconds: f64) {
+    let end = Instant::now() + Duration::from_secs_f64(seconds);
+    while Instant::now() < end {
+        base.command(setpoint).expect("base accepts commands");
+        tokio::time::sleep(Duration::from_millis(20)).await;
     }
 }

@@ -8,7 +8,7 @@ use serp_hal::agilex::{self, Message, Motion};
 use serp_hal::base::{AgileXBase, AgileXConfig, Base, Health};
 use serp_hal::can::{self, CanFrame, CanId, CanTransport};
 use serp_hal::perception::Perception;
-use serp_tests::{JsonChild, binary, example, free_udp_ports, repo};
+use serp_tests::{JsonChild, binary, drive, example, field, free_udp_ports, repo, wait_health};
 use std::process::Command;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -26,22 +26,8 @@ fn spawn_sim(bus: &str, feed: Option<&str>) -> JsonChild {
     JsonChild::spawn(cmd)
 }
 
-fn field(v: &serde_json::Value, key: &str) -> f64 {
-    v[key].as_f64().unwrap_or(f64::NAN)
-}
-
 fn errors(v: &serde_json::Value) -> u64 {
     v["errors"].as_u64().unwrap_or(0)
-}
-
-async fn wait_health(base: &impl Base, want: Health, limit: Duration) {
-    let mut h = base.health();
-    let reached = tokio::time::timeout(limit, h.wait_for(|h| *h == want)).await;
-    assert!(
-        reached.is_ok(),
-        "health never became {want:?}: {:?}",
-        *base.health().borrow()
-    );
 }
 
 /// Sends a raw motion command a few times while the base is in standby.
@@ -51,15 +37,6 @@ async fn poke_in_standby(bus: &impl CanTransport) {
     let frame = CanFrame::new(CanId::standard(f.id).unwrap(), f.payload()).unwrap();
     for _ in 0..15 {
         bus.send(&frame).await.unwrap();
-        sleep(Duration::from_millis(20)).await;
-    }
-}
-
-/// Commands `setpoint` every 20 ms for `seconds`.
-async fn drive(base: &impl Base, setpoint: Control, seconds: f64) {
-    let end = Instant::now() + Duration::from_secs_f64(seconds);
-    while Instant::now() < end {
-        base.command(setpoint).expect("base accepts commands");
         sleep(Duration::from_millis(20)).await;
     }
 }
