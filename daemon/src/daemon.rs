@@ -17,6 +17,7 @@ use serp_hal::base::{
     Steering,
 };
 use std::fmt;
+use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::UdpSocket;
@@ -49,78 +50,109 @@ impl fmt::Display for RunError {
 
 impl std::error::Error for RunError {}
 
-/// Runs the daemon with `config` until a signal or a fatal task end.
+/// Runs the daemon with `config` until SIGINT/SIGTERM or a fatal task end.
 pub async fn run(config: Config) -> Result<(), RunError> {
-    let robot = config
-        .vehicle
-        .robot_model()
+    Daemon::start(config)
+        .await?
+        .run_until(shutdown_signal())
+        .await
+}
+
+/// A started daemon: its tasks run until [`Daemon::run_until`] returns.
+pub struct Daemon {
+    shared: Arc<Shared>,
+    base: Arc<AnyBase>,
+    tasks: JoinSet<&'static str>,
+}
+
+impl Daemon {
+    /// Starts the base, then every task.
+    pub async fn start(config: Config) -> Result<Daemon, RunError> {
+        let robot = config
+            .vehicle
+            .robot_model()
+            .map_err(|e| RunError::Setup(e.to_string()))?;
+        let listen = config.perception.listen;
+        let feed = UdpSocket::bind(listen)
+            .await
+            .map_err(|e| RunError::Io(format!("perception.listen {listen}: {e}")))?;
+        let base = Arc::new(start_base(&config).await?);
+        info!(robot = %config.robot_id, "base ready");
+        let (events, events_rx) = Events::new(256);
+        let shared = Arc::new(Shared::new(
+            config.robot_id.clone(),
+            config.mpc,
+            config.safety.arm_at_start,
+            events,
+        ));
+        let control = ControlLoop::new(
+            shared.clone(),
+            base.clone(),
+            robot,
+            config.control,
+            config.perception.clone(),
+        )
         .map_err(|e| RunError::Setup(e.to_string()))?;
-    let feed = UdpSocket::bind(config.perception.listen)
-        .await
-        .map_err(|e| {
-            RunError::Io(format!(
-                "perception.listen {}: {e}",
-                config.perception.listen
-            ))
-        })?;
-    let base = Arc::new(start_base(&config).await?);
-    info!(robot = %config.robot_id, "base ready");
-    let (events, events_rx) = Events::new(256);
-    let shared = Arc::new(Shared::new(
-        config.robot_id.clone(),
-        config.mpc,
-        config.safety.arm_at_start,
-        events,
-    ));
-    let control = ControlLoop::new(
-        shared.clone(),
-        base.clone(),
-        robot,
-        config.control,
-        config.perception.clone(),
-    )
-    .map_err(|e| RunError::Setup(e.to_string()))?;
-    let navigator = Navigator::new(
-        shared.clone(),
-        &config.map,
-        config.perception.range,
-        config.control.replan_period,
-    )
-    .map_err(|e| RunError::Setup(format!("map: {e}")))?;
-    let link = Link::open(link_config(&config), shared.clone(), base.clone())
-        .await
-        .map_err(|e| RunError::Io(format!("operator.link {}: {e}", config.operator.link)))?;
-    let mut tasks = JoinSet::new();
-    tasks.spawn(async move {
-        control.run().await;
-        "control loop"
-    });
-    tasks.spawn(async move {
-        navigator.run().await;
-        "navigator"
-    });
-    tasks.spawn(perception(feed, shared.clone()));
-    tasks.spawn(watch_base(shared.clone(), base.clone()));
-    tasks.spawn(async move {
-        if let Err(e) = operator::run(Arc::new(link), events_rx).await {
-            error!(error = %e, "operator link failed");
-        }
-        "operator link"
-    });
-    shared
-        .events
-        .emit(Severity::Info, format_args!("serpd {} up", config.robot_id));
-    let outcome = tokio::select! {
-        ended = tasks.join_next() => {
-            let what = ended.map_or("unknown", |r| r.unwrap_or("panicked"));
-            Err(RunError::TaskEnded(what))
-        }
-        () = shutdown_signal() => Ok(()),
-    };
-    let _ = shared.safety.kill(&*base, StopReason::Shutdown).await;
-    info!("base stopped; exiting");
-    tasks.abort_all();
-    outcome
+        let navigator = Navigator::new(
+            shared.clone(),
+            &config.map,
+            config.perception.range,
+            config.control.replan_period,
+        )
+        .map_err(|e| RunError::Setup(format!("map: {e}")))?;
+        let link = Link::open(link_config(&config), shared.clone(), base.clone())
+            .await
+            .map_err(|e| RunError::Io(format!("operator.link {}: {e}", config.operator.link)))?;
+        let mut tasks = JoinSet::new();
+        tasks.spawn(async move {
+            control.run().await;
+            "control loop"
+        });
+        tasks.spawn(async move {
+            navigator.run().await;
+            "navigator"
+        });
+        tasks.spawn(perception(feed, shared.clone()));
+        tasks.spawn(watch_base(shared.clone(), base.clone()));
+        tasks.spawn(async move {
+            if let Err(e) = operator::run(Arc::new(link), events_rx).await {
+                error!(error = %e, "operator link failed");
+            }
+            "operator link"
+        });
+        shared
+            .events
+            .emit(Severity::Info, format_args!("serpd {} up", config.robot_id));
+        Ok(Daemon {
+            shared,
+            base,
+            tasks,
+        })
+    }
+
+    /// The state the tasks share (to set goals, read status, arm — as the operator would).
+    pub fn shared(&self) -> &Arc<Shared> {
+        &self.shared
+    }
+
+    /// Runs until `stop` completes or a task ends (an error), then stops the base.
+    pub async fn run_until(mut self, stop: impl Future<Output = ()>) -> Result<(), RunError> {
+        let outcome = tokio::select! {
+            ended = self.tasks.join_next() => {
+                let what = ended.map_or("unknown", |r| r.unwrap_or("panicked"));
+                Err(RunError::TaskEnded(what))
+            }
+            () = stop => Ok(()),
+        };
+        let _ = self
+            .shared
+            .safety
+            .kill(&*self.base, StopReason::Shutdown)
+            .await;
+        info!("base stopped; exiting");
+        self.tasks.abort_all();
+        outcome
+    }
 }
 
 async fn perception(socket: UdpSocket, shared: Arc<Shared>) -> &'static str {
