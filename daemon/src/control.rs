@@ -348,10 +348,16 @@ impl<B: Base> ControlLoop<B> {
             obstacles: seen,
         };
         let began = Instant::now();
-        let result = self.mpc.step(&input).map(|plan| plan.control);
+        let result = self
+            .mpc
+            .step(&input)
+            .map(|plan| (plan.control, plan.passes));
         self.status.solve_ms = began.elapsed().as_secs_f64() * 1e3;
         match result {
-            Ok(control) => control,
+            Ok((control, passes)) => {
+                self.status.qp_solves += u64::from(passes);
+                control
+            }
             Err(e) => {
                 self.status.failed_solves += 1;
                 if self.status.failed_solves.is_power_of_two() {

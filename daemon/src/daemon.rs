@@ -4,6 +4,7 @@
 
 use crate::config::{BaseConfig, Config};
 use crate::control::ControlLoop;
+use crate::control_socket;
 use crate::events::{Events, Severity};
 use crate::navigator::Navigator;
 use crate::operator::{self, Identity, Link, LinkConfig};
@@ -81,6 +82,7 @@ impl Daemon {
         let (events, events_rx) = Events::new(256);
         let shared = Arc::new(Shared::new(
             config.robot_id.clone(),
+            config.hash(),
             config.mpc,
             config.safety.arm_at_start,
             events,
@@ -103,7 +105,20 @@ impl Daemon {
         let link = Link::open(link_config(&config), shared.clone(), base.clone())
             .await
             .map_err(|e| RunError::Io(format!("operator.link {}: {e}", config.operator.link)))?;
+        let socket = control_socket::bind(&config.control_socket)
+            .await
+            .map_err(|e| {
+                RunError::Io(format!(
+                    "control_socket {}: {e}",
+                    config.control_socket.display()
+                ))
+            })?;
         let mut tasks = JoinSet::new();
+        let (s, health) = (shared.clone(), base.health());
+        tasks.spawn(async move {
+            control_socket::serve(socket, s, health).await;
+            "control socket"
+        });
         tasks.spawn(async move {
             control.run().await;
             "control loop"

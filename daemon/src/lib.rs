@@ -7,6 +7,7 @@
 
 pub mod config;
 pub mod control;
+pub mod control_socket;
 pub mod daemon;
 pub mod dump;
 pub mod events;

@@ -3,16 +3,29 @@
 //! ```text
 //! serpd run   [--config /etc/serpd/serpd.toml] [--log-format text|json]
 //! serpd check [--config PATH]      validate and print the effective configuration
+//! serpd status [--config PATH]     the running daemon's status (JSON)
+//! serpd goal X Y [YAW] [--config PATH]
+//! serpd params dump [--format parm|json] [--out FILE] [--config PATH]
+//! serpd params load FILE [--config PATH]
 //! ```
+//!
+//! `status`, `goal` and `params` talk to the running daemon over its control socket (the
+//! config's `control_socket`); `params dump` falls back to the config's values when no
+//! daemon runs, and says so on stderr.
 //!
 //! Exit codes: 0 after a clean shutdown (SIGINT/SIGTERM) or a passing check; 2 for a bad
 //! command line or configuration (the message names the file, line and key); 1 when the
 //! daemon could not run (base, sockets) or a task it depends on ended.
 
 use clap::{Parser, Subcommand};
+use serp_core::params::PlannerParams;
 use serpd::config::{self, Config, LogFormat};
+use serpd::control_socket::{self, ClientError, Request};
+use serpd::dump::{self, DumpInfo};
+use std::path::Path;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::SystemTime;
 
 /// Command line of serpd.
 #[derive(Parser, Debug)]
@@ -39,6 +52,63 @@ enum Command {
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
     },
+    /// Print the running daemon's status.
+    Status {
+        /// Configuration file (for the control socket's path).
+        #[arg(long, default_value = config::DEFAULT_PATH)]
+        config: PathBuf,
+    },
+    /// Send a navigation goal (world frame) to the running daemon.
+    Goal {
+        /// x [m].
+        #[arg(allow_hyphen_values = true)]
+        x: f64,
+        /// y [m].
+        #[arg(allow_hyphen_values = true)]
+        y: f64,
+        /// Final heading [rad].
+        #[arg(allow_hyphen_values = true)]
+        yaw: Option<f64>,
+        /// Configuration file (for the control socket's path).
+        #[arg(long, default_value = config::DEFAULT_PATH)]
+        config: PathBuf,
+    },
+    /// Dump or load planner parameters.
+    Params {
+        #[command(subcommand)]
+        action: ParamsAction,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum ParamsAction {
+    /// Write the parameters in force (running daemon, else the config) to a file or stdout.
+    Dump {
+        /// `parm` (MAVProxy/QGC-loadable) or `json` (with units, bounds, robot id, time).
+        #[arg(long, value_enum, default_value_t = DumpFormat::Parm)]
+        format: DumpFormat,
+        /// Output file, written atomically; stdout if absent.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Configuration file.
+        #[arg(long, default_value = config::DEFAULT_PATH)]
+        config: PathBuf,
+    },
+    /// Validate every value of a dump, then apply them all to the running daemon.
+    Load {
+        /// A `.parm` or JSON dump.
+        file: PathBuf,
+        /// Configuration file (for the control socket's path).
+        #[arg(long, default_value = config::DEFAULT_PATH)]
+        config: PathBuf,
+    },
+}
+
+/// Field dump format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum DumpFormat {
+    Parm,
+    Json,
 }
 
 fn main() -> ExitCode {
@@ -46,17 +116,136 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Check { config } => check(&config),
         Command::Run { config } => run(&config, cli.log_format),
+        Command::Status { config } => client(&config, |path| async move {
+            let reply = control_socket::request(&path, &Request::Status).await?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&reply).unwrap_or_default()
+            );
+            Ok(())
+        }),
+        Command::Goal { x, y, yaw, config } => client(&config, |path| async move {
+            control_socket::request(&path, &Request::Goal { x, y, yaw }).await?;
+            eprintln!("serpd: goal ({x}, {y}) sent");
+            Ok(())
+        }),
+        Command::Params { action } => params(action),
     }
 }
 
-fn load(path: &std::path::Path) -> Result<Config, ExitCode> {
+/// Runs `f` with the control socket path of the config at `config`.
+fn client<F, Fut>(config: &Path, f: F) -> ExitCode
+where
+    F: FnOnce(PathBuf) -> Fut,
+    Fut: std::future::Future<Output = Result<(), Box<dyn std::error::Error>>>,
+{
+    let config = match load(config) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    block_on(false, f(config.control_socket.clone()))
+}
+
+/// Runs `future` on a fresh runtime (two workers if `multi`, else one thread); exit code 1
+/// with the error on stderr (and in the log) if it fails.
+fn block_on<E: std::fmt::Display>(
+    multi: bool,
+    future: impl std::future::Future<Output = Result<(), E>>,
+) -> ExitCode {
+    let mut builder = if multi {
+        let mut b = tokio::runtime::Builder::new_multi_thread();
+        b.worker_threads(2);
+        b
+    } else {
+        tokio::runtime::Builder::new_current_thread()
+    };
+    let runtime = match builder.enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("serpd: cannot start the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(future) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("serpd: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn params(action: ParamsAction) -> ExitCode {
+    match action {
+        ParamsAction::Dump {
+            format,
+            out,
+            config,
+        } => {
+            let Ok(cfg) = load(&config) else {
+                return ExitCode::from(2);
+            };
+            client(&config, |path| async move {
+                let (params, robot_id, hash) = current_params(&path, &cfg).await?;
+                let info = DumpInfo {
+                    robot_id: &robot_id,
+                    time: SystemTime::now(),
+                    config_hash: hash,
+                };
+                let text = match format {
+                    DumpFormat::Parm => dump::to_parm(&params, &info),
+                    DumpFormat::Json => dump::to_json(&params, &info),
+                };
+                match out {
+                    Some(file) => dump::write_atomic(&file, text.as_bytes())?,
+                    None => print!("{text}"),
+                }
+                Ok(())
+            })
+        }
+        ParamsAction::Load { file, config } => client(&config, |path| async move {
+            let reply = control_socket::request(&path, &Request::Params).await?;
+            let running: PlannerParams = serde_json::from_value(reply["params"].clone())?;
+            let values = dump::load(&file, &running)?;
+            let values = values
+                .iter()
+                .map(|(id, v)| (id.spec().name.to_string(), *v))
+                .collect();
+            control_socket::request(&path, &Request::SetParams { values }).await?;
+            eprintln!("serpd: {} applied", file.display());
+            Ok(())
+        }),
+    }
+}
+
+/// The parameters in force: the running daemon's, else the config's (said on stderr).
+async fn current_params(
+    path: &Path,
+    config: &Config,
+) -> Result<(PlannerParams, String, u64), Box<dyn std::error::Error>> {
+    match control_socket::request(path, &Request::Params).await {
+        Ok(reply) => {
+            let params = serde_json::from_value(reply["params"].clone())?;
+            let hash = reply["config_hash"].as_u64().unwrap_or(0);
+            Ok((params, config.robot_id.clone(), hash))
+        }
+        Err(ClientError::NotRunning(_, e)) => {
+            eprintln!("serpd: no daemon running ({e}); dumping the config's values");
+            Ok((config.mpc, config.robot_id.clone(), config.hash()))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+fn load(path: &Path) -> Result<Config, ExitCode> {
     Config::load(path).map_err(|e| {
         eprintln!("serpd: {e}");
         ExitCode::from(2)
     })
 }
 
-fn check(path: &std::path::Path) -> ExitCode {
+fn check(path: &Path) -> ExitCode {
     match load(path) {
         Ok(config) => {
             print!("{}", config.to_toml());
@@ -66,29 +255,11 @@ fn check(path: &std::path::Path) -> ExitCode {
     }
 }
 
-fn run(path: &std::path::Path, log_format: Option<LogFormat>) -> ExitCode {
+fn run(path: &Path, log_format: Option<LogFormat>) -> ExitCode {
     let config = match load(path) {
         Ok(c) => c,
         Err(code) => return code,
     };
     serp_hal::logging::init(log_format.unwrap_or(config.log.format) == LogFormat::Json);
-    let runtime = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-    {
-        Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("serpd: cannot start the runtime: {e}");
-            return ExitCode::FAILURE;
-        }
-    };
-    match runtime.block_on(serpd::daemon::run(config)) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e}");
-            eprintln!("serpd: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    block_on(true, serpd::daemon::run(config))
 }

@@ -182,7 +182,7 @@ async fn inbound<B: Base>(link: Arc<Link<B>>) -> io::Result<()> {
         match link.connection.try_recv().await {
             Ok((header, message)) => {
                 errors = 0;
-                link.handle(&header, &message).await?;
+                link.handle(&header, &message, Instant::now()).await?;
             }
             Err(MessageReadError::Parse(e)) => debug!(error = %e, "unparsable MAVLink input"),
             Err(MessageReadError::Io(e)) => {
@@ -236,13 +236,19 @@ impl<B: Base> Link<B> {
         Ok(())
     }
 
-    async fn handle(&self, from: &MavHeader, message: &MavMessage) -> io::Result<()> {
+    /// Handles one message that arrived at `received`.
+    async fn handle(
+        &self,
+        from: &MavHeader,
+        message: &MavMessage,
+        received: Instant,
+    ) -> io::Result<()> {
         let mut out = Vec::new();
         match message {
             MavMessage::COMMAND_LONG(c)
                 if self.identity.addressed(c.target_system, c.target_component) =>
             {
-                let result = self.command(c).await;
+                let result = self.command(c, received).await;
                 out.push(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
                     command: c.command,
                     result,
@@ -264,16 +270,16 @@ impl<B: Base> Link<B> {
     }
 
     /// Runs one COMMAND_LONG addressed to us and says how it went.
-    async fn command(&self, c: &COMMAND_LONG_DATA) -> MavResult {
+    async fn command(&self, c: &COMMAND_LONG_DATA, received: Instant) -> MavResult {
         match c.command {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if c.param1 == 0.0 => {
-                self.kill(StopReason::OperatorKill, c.param2 == FORCE_DISARM)
+                self.kill(StopReason::OperatorKill, c.param2 == FORCE_DISARM, received)
                     .await;
                 MavResult::MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if c.param1 == 1.0 => self.arm(),
             MavCmd::MAV_CMD_DO_FLIGHTTERMINATION if c.param1 > 0.5 => {
-                self.kill(StopReason::Terminated, false).await;
+                self.kill(StopReason::Terminated, false, received).await;
                 MavResult::MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_DO_SET_MODE if c.param2.is_finite() => self.set_mode(c.param2 as u32),
@@ -288,8 +294,11 @@ impl<B: Base> Link<B> {
         }
     }
 
-    async fn kill(&self, reason: StopReason, forced: bool) {
+    /// Latches and stops; records the latency from the datagram's arrival to the stop frame.
+    async fn kill(&self, reason: StopReason, forced: bool, received: Instant) {
         let (newly, sent) = self.shared.safety.kill(&*self.base, reason).await;
+        let us = received.elapsed().as_secs_f64() * 1e6;
+        self.shared.kill_latency.record(us);
         let events = &self.shared.events;
         if let Err(e) = &sent {
             events.emit(Severity::Critical, format_args!("stop frame failed: {e}"));

@@ -171,51 +171,13 @@ impl Safety {
 }
 
 #[cfg(test)]
+#[path = "../tests/support/recording_base.rs"]
+mod recording_base;
+
+#[cfg(test)]
 mod tests {
+    use super::recording_base::RecordingBase as Recorder;
     use super::*;
-    use serp_hal::base::Feedback;
-    use std::sync::atomic::{AtomicU32, Ordering};
-    use tokio::sync::watch;
-
-    /// A base that records what it was told.
-    struct Recorder {
-        setpoint: Mutex<Control>,
-        stops: AtomicU32,
-        health: watch::Sender<Health>,
-        feedback: watch::Sender<Feedback>,
-    }
-
-    impl Recorder {
-        fn new() -> Self {
-            Recorder {
-                setpoint: Mutex::new(Control::default()),
-                stops: AtomicU32::new(0),
-                health: watch::channel(Health::Ready).0,
-                feedback: watch::channel(Feedback::default()).0,
-            }
-        }
-        fn setpoint(&self) -> Control {
-            *self.setpoint.lock().unwrap()
-        }
-    }
-
-    impl Base for Recorder {
-        fn command(&self, setpoint: Control) -> Result<(), BaseError> {
-            *self.setpoint.lock().unwrap() = setpoint;
-            Ok(())
-        }
-        async fn stop_now(&self) -> Result<(), BaseError> {
-            *self.setpoint.lock().unwrap() = Control::default();
-            self.stops.fetch_add(1, Ordering::SeqCst);
-            Ok(())
-        }
-        fn feedback(&self) -> watch::Receiver<Feedback> {
-            self.feedback.subscribe()
-        }
-        fn health(&self) -> watch::Receiver<Health> {
-            self.health.subscribe()
-        }
-    }
 
     const GO: Control = Control { v: 1.0, steer: 0.1 };
 
@@ -227,10 +189,7 @@ mod tests {
         assert_eq!(base.setpoint(), GO);
         let (newly, sent) = safety.kill(&base, StopReason::OperatorKill).await;
         assert!(newly && sent.is_ok());
-        assert_eq!(
-            (base.setpoint(), base.stops.load(Ordering::SeqCst)),
-            (Control::default(), 1)
-        );
+        assert_eq!((base.setpoint(), base.stops()), (Control::default(), 1));
         assert_eq!(
             safety.command(&base, GO),
             Err(Gated::Latched(StopReason::OperatorKill))
@@ -241,7 +200,7 @@ mod tests {
             !newly,
             "a repeated kill stops again but keeps the first reason"
         );
-        assert_eq!(base.stops.load(Ordering::SeqCst), 2);
+        assert_eq!(base.stops(), 2);
         assert_eq!(safety.arming(), Arming::Latched(StopReason::OperatorKill));
         assert_eq!(
             safety.arm(Health::EStop),

@@ -4,6 +4,7 @@
 use crate::events::Events;
 use crate::perception_feed::Feed;
 use crate::safety::Safety;
+use serde::Serialize;
 use serp_core::kinematics::Pose;
 use serp_core::params::{ParamError, ParamId, PlannerParams};
 use serp_core::reference::PathTracker;
@@ -17,7 +18,7 @@ pub fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 /// A navigation goal in the world frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Goal {
     /// Position [m].
     pub x: f64,
@@ -62,7 +63,7 @@ pub enum HoldReason {
 pub type ActiveGoal = Option<(u64, Goal)>;
 
 /// The control loop's mode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize)]
 pub enum Mode {
     /// Standing still, no goal.
     #[default]
@@ -72,7 +73,7 @@ pub enum Mode {
 }
 
 /// The latest state, published by the control loop every tick.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Status {
     /// Estimated pose (world frame).
     pub pose: Pose,
@@ -98,6 +99,8 @@ pub struct Status {
     pub overruns: u64,
     /// Ticks whose MPC solve failed (a stop was commanded instead).
     pub failed_solves: u64,
+    /// QP solves made so far (each MPC step makes 1 to `relin_passes`).
+    pub qp_solves: u64,
     /// Duration of the last tick's MPC step [ms].
     pub solve_ms: f64,
     /// Age of the perception used by the last tick [s].
@@ -190,11 +193,74 @@ impl PathMailbox {
     }
 }
 
+/// Kill latencies kept for the statistics.
+const LATENCY_WINDOW: usize = 1024;
+
+/// The last [`LATENCY_WINDOW`] kill latencies: operator datagram received → stop frame
+/// written [µs].
+#[derive(Debug)]
+pub struct LatencyLog {
+    samples: Mutex<(Box<[f64; LATENCY_WINDOW]>, usize)>,
+}
+
+/// Percentiles of a [`LatencyLog`] [µs].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct LatencySummary {
+    /// Kills recorded (all time).
+    pub n: usize,
+    /// Median over the window.
+    pub p50: f64,
+    /// 99th percentile over the window.
+    pub p99: f64,
+    /// Largest in the window.
+    pub max: f64,
+}
+
+impl Default for LatencyLog {
+    fn default() -> Self {
+        LatencyLog {
+            samples: Mutex::new((Box::new([0.0; LATENCY_WINDOW]), 0)),
+        }
+    }
+}
+
+impl LatencyLog {
+    /// Records one latency [µs].
+    pub fn record(&self, us: f64) {
+        let mut guard = lock(&self.samples);
+        let (buf, n) = &mut *guard;
+        buf[*n % LATENCY_WINDOW] = us;
+        *n += 1;
+    }
+
+    /// Percentiles over the window.
+    pub fn summary(&self) -> LatencySummary {
+        let (buf, n) = &*lock(&self.samples);
+        let mut window: Vec<f64> = buf[..(*n).min(LATENCY_WINDOW)].to_vec();
+        if window.is_empty() {
+            return LatencySummary::default();
+        }
+        window.sort_by(f64::total_cmp);
+        let at =
+            |q: f64| window[((window.len() as f64 * q).ceil() as usize).clamp(1, window.len()) - 1];
+        LatencySummary {
+            n: *n,
+            p50: at(0.5),
+            p99: at(0.99),
+            max: window[window.len() - 1],
+        }
+    }
+}
+
 /// Everything the tasks share.
 #[derive(Debug)]
 pub struct Shared {
     /// Names the robot in dumps and STATUSTEXT.
     pub robot_id: String,
+    /// Hash of the effective configuration (dumps carry it).
+    pub config_hash: u64,
+    /// Operator kill → stop frame latencies.
+    pub kill_latency: LatencyLog,
     /// Arming and the kill latch.
     pub safety: Safety,
     /// Live planner parameters.
@@ -214,10 +280,19 @@ pub struct Shared {
 }
 
 impl Shared {
-    /// Shared state for a daemon starting with `params`, armed if `armed`.
-    pub fn new(robot_id: String, params: PlannerParams, armed: bool, events: Events) -> Self {
+    /// Shared state for robot `robot_id` (configuration hash `config_hash`) starting with
+    /// `params`, armed if `armed`.
+    pub fn new(
+        robot_id: String,
+        config_hash: u64,
+        params: PlannerParams,
+        armed: bool,
+        events: Events,
+    ) -> Self {
         Shared {
             robot_id,
+            config_hash,
+            kill_latency: LatencyLog::default(),
             safety: Safety::new(armed),
             params: ParamStore::new(params),
             nav: watch::channel(NavRequest {

@@ -27,7 +27,8 @@ struct Rig {
     sim: JsonChild,
     daemon: std::process::Child,
     gcs: JsonChild,
-    _dir: TempDir,
+    config: PathBuf,
+    dir: TempDir,
 }
 
 /// A scratch directory removed at the end.
@@ -131,13 +132,15 @@ impl Rig {
         let daemon = Command::new(binary("serpd", "serpd"))
             .args(["run", "--config"])
             .arg(&config_path)
+            .stdout(std::process::Stdio::null())
             .spawn()
             .expect("spawn serpd");
         let mut rig = Rig {
             sim,
             daemon,
             gcs,
-            _dir: TempDir(dir),
+            config: config_path,
+            dir: TempDir(dir),
         };
         let hb = rig.ask(json!({"op": "wait_heartbeat", "timeout": 15.0}));
         assert_eq!(hb["ok"], true, "no heartbeat from serpd: {hb}");
@@ -440,4 +443,120 @@ fn signal(pid: u32, sig: &str) {
         .status()
         .expect("run kill");
     assert!(status.success(), "kill -{sig} {pid}");
+}
+
+/// Runs `serpd ARGS --config <the rig's config>`; returns (success, stdout, stderr).
+fn serpd(config: &std::path::Path, args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(binary("serpd", "serpd"))
+        .args(args)
+        .arg("--config")
+        .arg(config)
+        .output()
+        .expect("run serpd");
+    let text = |b: Vec<u8>| String::from_utf8_lossy(&b).into_owned();
+    (out.status.success(), text(out.stdout), text(out.stderr))
+}
+
+#[test]
+fn field_dumps_loads_status_and_goals_through_the_control_socket() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut rig = Rig::start(Setup {
+        armed: true,
+        ..Setup::default()
+    });
+    let cfg = rig.config.clone();
+    let socket = rig.dir.0.join("serpd.sock");
+    let mode =
+        std::os::unix::fs::PermissionsExt::mode(&std::fs::metadata(&socket).unwrap().permissions());
+    assert_eq!(mode & 0o777, 0o600, "control socket mode");
+
+    let set = rig.ask(json!({"op": "set", "name": "MPC_ETA", "value": "1.25"}));
+    assert_eq!(set["echo"].as_f64(), Some(1.25));
+    let parm = rig.dir.0.join("field.parm");
+    let (ok, _, err) = serpd(
+        &cfg,
+        &[
+            "params",
+            "dump",
+            "--format",
+            "parm",
+            "--out",
+            parm.to_str().unwrap(),
+        ],
+    );
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&parm).unwrap();
+    assert!(
+        text.lines()
+            .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["MPC_ETA", "1.25"]),
+        "{text}"
+    );
+    let (ok, json_text, err) = serpd(&cfg, &["params", "dump", "--format", "json"]);
+    assert!(ok, "{err}");
+    let dump: Value = serde_json::from_str(&json_text).expect("JSON dump");
+    assert_eq!(dump["robot_id"], "sim-hunter2");
+    let rows = dump["params"].as_array().expect("params");
+    assert_eq!(rows.len(), serp_core::params::TABLE.len());
+    let eta = rows
+        .iter()
+        .find(|r| r["name"] == "MPC_ETA")
+        .expect("MPC_ETA row");
+    assert_eq!(
+        (eta["value"].as_f64(), eta["unit"].as_str()),
+        (Some(1.25), Some("1/m"))
+    );
+
+    // A valid edit loads and reaches the GCS's view; an invalid one changes nothing.
+    std::fs::write(&parm, edit(&edit(&text, "MPC_ETA", "1.75"), "MPC_P_V", "2")).unwrap();
+    let (ok, _, err) = serpd(&cfg, &["params", "load", parm.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let params = rig.ask(json!({"op": "params"}));
+    assert_eq!(params["values"]["MPC_ETA"].as_f64(), Some(1.75));
+    assert_eq!(params["values"]["MPC_P_V"].as_f64(), Some(2.0));
+    std::fs::write(&parm, "MPC_ETA 0.5\nMPC_D_MAX 99\n").unwrap();
+    let (ok, _, err) = serpd(&cfg, &["params", "load", parm.to_str().unwrap()]);
+    assert!(!ok && err.contains("MPC_D_MAX"), "{err}");
+    let params = rig.ask(json!({"op": "params"}));
+    assert_eq!(
+        params["values"]["MPC_ETA"].as_f64(),
+        Some(1.75),
+        "nothing applied"
+    );
+
+    let (ok, status, err) = serpd(&cfg, &["status"]);
+    assert!(ok, "{err}");
+    let status: Value = serde_json::from_str(&status).unwrap();
+    assert_eq!(status["arming"], "Armed", "{status}");
+    let (ok, _, err) = serpd(&cfg, &["goal", "8", "0"]);
+    assert!(ok, "{err}");
+    moving(&rig, 0.3, 20.0);
+
+    // With the daemon gone, a dump falls back to the config and says so.
+    rig.daemon.kill().unwrap();
+    rig.daemon.wait().unwrap();
+    let (ok, out, err) = serpd(&cfg, &["params", "dump"]);
+    assert!(ok && err.contains("no daemon running"), "{err}");
+    let row = |t: &str, name: &str| {
+        t.lines()
+            .find(|l| l.split_whitespace().next() == Some(name))
+            .map(|l| l.split_whitespace().skip(1).collect::<Vec<_>>().join(" "))
+    };
+    assert_eq!(
+        row(&out, "MPC_ETA").as_deref(),
+        Some("1"),
+        "the config's value: {out}"
+    );
+}
+
+/// `text` (a .parm file) with `name`'s value replaced.
+fn edit(text: &str, name: &str, value: &str) -> String {
+    text.lines()
+        .map(|l| {
+            if l.split_whitespace().next() == Some(name) {
+                format!("{name} {value}\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect()
 }

@@ -1,0 +1,229 @@
+//! The local control socket: a Unix stream socket (mode 0600, so only serpd's user and root
+//! can use it) through which `serpd status`, `serpd goal` and `serpd params dump|load` talk
+//! to the running daemon.
+//!
+//! Protocol: one JSON request per line, one JSON reply per line.
+//!
+//! | request | reply |
+//! |---|---|
+//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}}` |
+//! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}}` |
+//! | `{"cmd":"set_params","values":[["MPC_ETA", 1.5], …]}` | `{"ok":true}` — all or nothing |
+//! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true}` |
+//!
+//! Every failure is `{"error": "…"}`; a malformed line gets one too and the connection stays
+//! usable. Lines longer than [`MAX_LINE`] close the connection.
+
+use crate::state::{Goal, NavKind, Shared};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use serp_core::params::ParamId;
+use serp_hal::base::Health;
+use std::io;
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
+use tokio::net::{UnixListener, UnixStream};
+use tokio::sync::watch;
+use tracing::warn;
+
+/// Longest request line accepted [bytes].
+pub const MAX_LINE: usize = 64 * 1024;
+
+/// A request on the control socket.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "cmd", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Request {
+    /// The daemon's status.
+    Status,
+    /// The planner parameters in force.
+    Params,
+    /// Sets parameters (MAVLink names or config keys), all or nothing.
+    SetParams {
+        /// (name, value) pairs.
+        values: Vec<(String, f64)>,
+    },
+    /// Sets the navigation goal (world frame, [m] and [rad]).
+    Goal {
+        /// x [m].
+        x: f64,
+        /// y [m].
+        y: f64,
+        /// Final heading [rad], if wanted.
+        #[serde(default)]
+        yaw: Option<f64>,
+    },
+}
+
+/// Binds `path` (replacing a stale socket file, refusing if a daemon answers there) with
+/// mode 0600.
+pub async fn bind(path: &Path) -> io::Result<UnixListener> {
+    if UnixStream::connect(path).await.is_ok() {
+        return Err(io::Error::new(
+            io::ErrorKind::AddrInUse,
+            format!("{}: another serpd answers there", path.display()),
+        ));
+    }
+    match std::fs::remove_file(path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e),
+    }
+    let listener = UnixListener::bind(path)?;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600))?;
+    Ok(listener)
+}
+
+/// Serves connections until the listener fails; each connection in its own task.
+pub async fn serve(listener: UnixListener, shared: Arc<Shared>, health: watch::Receiver<Health>) {
+    loop {
+        match listener.accept().await {
+            Ok((stream, _)) => {
+                tokio::spawn(connection(stream, shared.clone(), health.clone()));
+            }
+            Err(e) => {
+                warn!(error = %e, "control socket accept failed");
+                return;
+            }
+        }
+    }
+}
+
+async fn connection(stream: UnixStream, shared: Arc<Shared>, health: watch::Receiver<Health>) {
+    let (read, mut write) = stream.into_split();
+    let mut lines = BufReader::new(read);
+    let mut line = String::new();
+    loop {
+        line.clear();
+        match (&mut lines)
+            .take(MAX_LINE as u64)
+            .read_line(&mut line)
+            .await
+        {
+            Ok(0) | Err(_) => return,
+            Ok(_) if !line.ends_with('\n') && line.len() >= MAX_LINE => return,
+            Ok(_) => {}
+        }
+        let reply = match serde_json::from_str::<Request>(line.trim()) {
+            Ok(request) => answer(&request, &shared, *health.borrow()),
+            Err(e) => json!({"error": format!("bad request: {e}")}),
+        };
+        let mut text = reply.to_string();
+        text.push('\n');
+        if write.write_all(text.as_bytes()).await.is_err() {
+            return;
+        }
+    }
+}
+
+/// The reply to one request.
+pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
+    match request {
+        Request::Status => json!({
+            "robot_id": shared.robot_id,
+            "arming": format!("{:?}", shared.safety.arming()),
+            "base": health.to_string(),
+            "status": shared.status(),
+            "params_version": shared.params.version(),
+            "kill_latency_us": shared.kill_latency.summary(),
+        }),
+        Request::Params => json!({
+            "robot_id": shared.robot_id,
+            "config_hash": shared.config_hash,
+            "params": shared.params.get(),
+        }),
+        Request::SetParams { values } => set_params(shared, values),
+        Request::Goal { x, y, yaw } => goal(
+            shared,
+            Goal {
+                x: *x,
+                y: *y,
+                yaw: *yaw,
+            },
+        ),
+    }
+}
+
+fn set_params(shared: &Shared, values: &[(String, f64)]) -> Value {
+    let mut resolved = Vec::with_capacity(values.len());
+    for (name, value) in values {
+        match ParamId::find(name) {
+            Some(id) => resolved.push((id, *value)),
+            None => return json!({"error": format!("unknown parameter `{name}`")}),
+        }
+    }
+    match shared
+        .params
+        .update(|p| crate::dump::apply(p, &resolved).map(|next| *p = next))
+    {
+        Ok(()) => {
+            shared.events.emit(
+                crate::events::Severity::Notice,
+                format_args!("{} params loaded", resolved.len()),
+            );
+            json!({"ok": true})
+        }
+        Err(e) => json!({"error": e.to_string()}),
+    }
+}
+
+fn goal(shared: &Shared, goal: Goal) -> Value {
+    if !(goal.x.is_finite() && goal.y.is_finite() && goal.yaw.is_none_or(f64::is_finite)) {
+        return json!({"error": "goal must be finite"});
+    }
+    if !shared.safety.arming().is_armed() {
+        return json!({"error": "not armed: arm over MAVLink first"});
+    }
+    shared.request(NavKind::Goal(goal));
+    json!({"ok": true})
+}
+
+/// Why a client request failed.
+#[derive(Debug)]
+pub enum ClientError {
+    /// No daemon listens at the path (not running, or another config).
+    NotRunning(PathBuf, io::Error),
+    /// The exchange failed.
+    Io(io::Error),
+    /// The daemon answered with an error.
+    Refused(String),
+}
+
+impl std::fmt::Display for ClientError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ClientError::NotRunning(path, e) => {
+                write!(f, "no serpd answers on {}: {e}", path.display())
+            }
+            ClientError::Io(e) => write!(f, "control socket: {e}"),
+            ClientError::Refused(why) => write!(f, "serpd refused: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for ClientError {}
+
+/// Sends one request to the daemon at `path` and returns its reply.
+pub async fn request(path: &Path, request: &Request) -> Result<Value, ClientError> {
+    let stream = UnixStream::connect(path)
+        .await
+        .map_err(|e| ClientError::NotRunning(path.to_path_buf(), e))?;
+    let (read, mut write) = stream.into_split();
+    let mut text = serde_json::to_string(request).map_err(|e| ClientError::Io(e.into()))?;
+    text.push('\n');
+    write
+        .write_all(text.as_bytes())
+        .await
+        .map_err(ClientError::Io)?;
+    let mut line = String::new();
+    BufReader::new(read.take(MAX_LINE as u64 * 16))
+        .read_line(&mut line)
+        .await
+        .map_err(ClientError::Io)?;
+    let reply: Value = serde_json::from_str(&line).map_err(|e| ClientError::Io(e.into()))?;
+    match reply.get("error").and_then(Value::as_str) {
+        Some(why) => Err(ClientError::Refused(why.to_string())),
+        None => Ok(reply),
+    }
+}

@@ -1,0 +1,108 @@
+//! The whole control tick allocates nothing of its own: perception copy, pose estimate, path
+//! reference, MPC, safety gate and status, over 100 ticks of a robot driving a walled
+//! corridor with a fresh scan every 5th tick. The only allocations are clarabel's one per QP
+//! solve (pinned in core/tests/allocations.rs), so the count must equal the solves made.
+
+#[path = "../../core/tests/support/counting_alloc.rs"]
+mod counting_alloc;
+#[path = "support/recording_base.rs"]
+mod recording_base;
+
+use counting_alloc::counted;
+use nalgebra::Vector2;
+use recording_base::RecordingBase;
+use serp_core::kinematics::Pose;
+use serp_core::params::PlannerParams;
+use serp_core::reference::PathTracker;
+use serp_core::vehicle::VehicleProfile;
+use serpd::config::{ControlConfig, PerceptionConfig};
+use serpd::control::ControlLoop;
+use serpd::events::Events;
+use serpd::state::{Goal, NavKind, Shared};
+use std::sync::Arc;
+use tokio::time::{Duration, Instant};
+
+/// Wall points of a 2.4 m corridor along +x, in the robot frame of `pose`.
+fn scan(pose: Pose, out: &mut Vec<[f32; 2]>) {
+    out.clear();
+    let (s, c) = pose.theta.sin_cos();
+    for i in 0..200 {
+        let x = pose.x - 2.0 + 0.05 * f64::from(i);
+        for y in [-1.2, 1.2] {
+            let (dx, dy) = (x - pose.x, y - pose.y);
+            out.push([(c * dx + s * dy) as f32, (-s * dx + c * dy) as f32]);
+        }
+    }
+}
+
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn a_control_tick_allocates_only_clarabels_one_per_solve() {
+    let vehicle = VehicleProfile::hunter2();
+    let (events, _rx) = Events::new(64);
+    let shared = Arc::new(Shared::new(
+        "t".into(),
+        0,
+        PlannerParams::default(),
+        true,
+        events,
+    ));
+    let base = Arc::new(RecordingBase::new());
+    let perception = PerceptionConfig {
+        listen: "127.0.0.1:0".parse().unwrap(),
+        stale_after: 0.5,
+        range: 8.0,
+    };
+    let mut control = ControlLoop::new(
+        shared.clone(),
+        base.clone(),
+        vehicle.robot_model().unwrap(),
+        ControlConfig::default(),
+        perception,
+    )
+    .unwrap();
+    let goal = Goal {
+        x: 20.0,
+        y: 0.0,
+        yaw: None,
+    };
+    shared.request(NavKind::Goal(goal));
+    let mut now = Instant::now();
+    let mut pose = Pose::new(0.0, 0.0, 0.0);
+    let mut points = Vec::with_capacity(1024);
+    let (mut allocations, mut measured) = (0, 0);
+    for tick in 0..120u32 {
+        if tick == 1 {
+            let path = [Vector2::new(0.0, 0.0), Vector2::new(20.0, 0.0)];
+            let mut slot = shared.path.lock();
+            (slot.version, slot.seq, slot.path) = (1, 1, Some(PathTracker::new(&path).unwrap()));
+        }
+        if tick % 5 == 0 {
+            scan(pose, &mut points);
+            let mut feed = shared.feed.lock();
+            feed.perception.seq = tick;
+            feed.perception.pose = Some(pose);
+            std::mem::swap(&mut feed.perception.points, &mut points);
+            feed.received = Some(now);
+        }
+        let solves_before = shared.status().qp_solves;
+        let ((), n) = counted(|| control.tick(now));
+        if tick >= 20 {
+            allocations += n;
+            measured += (shared.status().qp_solves - solves_before) as usize;
+        }
+        let u = base.setpoint();
+        pose = vehicle.kinematics.step(pose, u, 0.02);
+        now += Duration::from_millis(20);
+        tokio::time::advance(Duration::from_millis(20)).await;
+    }
+    assert!(pose.x > 0.5, "the robot drove: {pose:?}");
+    assert!(
+        measured >= 100,
+        "every measured tick solved: {measured} solves"
+    );
+    assert_eq!(
+        allocations, measured,
+        "one clarabel allocation per solve, nothing else"
+    );
+    assert_eq!(base.stops(), 0, "no stop frame while driving normally");
+}
