@@ -125,7 +125,7 @@ impl Rig {
             .arg(ports[4].to_string());
         let gcs = JsonChild::spawn(gcs);
         assert!(
-            gcs.wait_for(Duration::from_secs(20), |v| v["ready"] == true)
+            gcs.wait_for(Duration::from_secs(60), |v| v["ready"] == true)
                 .is_some(),
             "the pymavlink ground station did not start (pip install -r scripts/requirements-test.txt)"
         );
@@ -142,7 +142,7 @@ impl Rig {
             config: config_path,
             dir: TempDir(dir),
         };
-        let hb = rig.ask(json!({"op": "wait_heartbeat", "timeout": 15.0}));
+        let hb = rig.ask(json!({"op": "wait_heartbeat", "timeout": 30.0}));
         assert_eq!(hb["ok"], true, "no heartbeat from serpd: {hb}");
         rig
     }
@@ -340,6 +340,48 @@ fn parameters_goal_kill_and_explicit_arm() {
         Some(8),
         "MAV_STATE_FLIGHT_TERMINATION: {hb}"
     );
+}
+
+#[test]
+#[ignore = "needs vcan0: runs natively where it exists, else through scripts/vcan-vm"]
+fn kill_and_explicit_arm_over_vcan0() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let path = if std::path::Path::new("/sys/class/net/vcan0").exists() {
+        "vcan0 (SocketCAN)"
+    } else {
+        "no vcan0"
+    };
+    println!("serpd over {path}");
+    let mut rig = Rig::start(Setup {
+        bus: Some("vcan0".into()),
+        ..Setup::default()
+    });
+    assert!(!rig.goal(16.0, 0.0), "disarmed: refused");
+    assert_eq!(
+        rig.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)["result"],
+        ACCEPTED
+    );
+    assert!(rig.goal(16.0, 0.0));
+    let fast = moving(&rig, 0.5, 60.0);
+    let kill = rig.command(MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0);
+    assert_eq!(kill["result"], ACCEPTED, "{kill}");
+    let killed_at = Instant::now();
+    let brake = speed(&fast) / MAX_ACCEL;
+    let (at, _) = rig
+        .truth(brake + 3.0, |s| speed(s).abs() < 1e-3)
+        .expect("the vehicle stops after a kill");
+    // The guest CPU is emulated (7–40× slower): the bound is looser than over UDP.
+    let took = at.duration_since(killed_at).as_secs_f64();
+    println!("kill → standstill {took:.2} s (braking alone {brake:.2} s)");
+    assert!(took <= brake + 1.5, "stopped {took:.2} s after the kill");
+    assert!(!rig.goal(16.0, 0.0), "latched: refused");
+    stays_stopped(&rig, 1.0, "after a kill over vcan0");
+    assert_eq!(
+        rig.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)["result"],
+        ACCEPTED
+    );
+    assert!(rig.goal(16.0, 0.0));
+    moving(&rig, 0.3, 60.0);
 }
 
 #[test]
