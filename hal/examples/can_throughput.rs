@@ -1,11 +1,12 @@
-//! Throughput of the cannelloni UDP transport on loopback.
+//! Throughput of a CAN transport: the cannelloni UDP transport on loopback, or SocketCAN on
+//! an interface (two sockets on the same vcan0/can0).
 //!
 //! ```text
-//! cargo run --release -p serp-hal --example can_throughput -- [--frames N]
+//! cargo run --release -p serp-hal --example can_throughput -- [--frames N] [--socketcan IFACE]
 //! ```
 //!
-//! Two transports on 127.0.0.1; one sends N (default 100 000) 8-byte classic frames to the other
-//! in three modes:
+//! Two transports (on 127.0.0.1, or two sockets on IFACE); one sends N (default 100 000)
+//! 8-byte classic frames to the other in three modes:
 //! - `packed`: as fast as it can, packed into datagrams (`send_batch`, ≤ 1472 bytes each);
 //! - `single`: as fast as it can, one frame per datagram (`send`);
 //! - `windowed`: packed, but never more than [`WINDOW`] frames ahead of the receiver, which
@@ -13,14 +14,18 @@
 //!   the receiver overflows the kernel's socket buffer, 208 KiB by default, and frames are lost).
 //!
 //! For each mode it prints frames/s sent and received, loss and sequence breaks (jumps in the
-//! frame counter: a lost run or a reordering), then the same as one JSON line.
+//! frame counter: a lost run or a reordering), then the same as one JSON line. On SocketCAN a
+//! "batch" is written frame by frame (the kernel has no multi-frame write), and the receive
+//! queue of a vcan socket, not a datagram buffer, is what overflows.
 
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use serp_hal::can::{CanError, CanFrame, CanId, CanTransport, UdpTransport};
+use serp_hal::can::{
+    AnyTransport, CanError, CanFrame, CanId, CanTransport, SocketCanTransport, UdpTransport,
+};
 
 /// The receiver gives up after this long without a frame (the rest counts as lost).
 const IDLE: Duration = Duration::from_millis(500);
@@ -45,6 +50,7 @@ struct Report {
     recv_secs: f64,
     received: u64,
     sequence_breaks: u64,
+    /// Datagrams (UDP) or frames written (SocketCAN).
     datagrams: u64,
 }
 
@@ -63,7 +69,7 @@ fn frame(i: u32) -> Result<CanFrame, CanError> {
 /// (frames received, counter jumps (a lost or reordered frame), seconds until the last frame).
 /// `progress` is updated with the count as frames arrive.
 async fn receive(
-    rx: Arc<UdpTransport>,
+    rx: Arc<AnyTransport>,
     expected: u64,
     start: Instant,
     progress: Arc<AtomicU64>,
@@ -87,7 +93,7 @@ async fn receive(
 
 /// Sends `frames` in `mode` (`progress`: frames received so far); returns the seconds it took.
 async fn send(
-    tx: &UdpTransport,
+    tx: &AnyTransport,
     frames: &[CanFrame],
     mode: Mode,
     progress: &AtomicU64,
@@ -114,9 +120,22 @@ async fn send(
     Ok(start.elapsed().as_secs_f64())
 }
 
+/// A sender and a receiver on `link`: UDP loopback (`None`) or SocketCAN on an interface.
+async fn pair(link: Option<&str>) -> Result<(AnyTransport, AnyTransport), CanError> {
+    match link {
+        None => UdpTransport::loopback_pair()
+            .await
+            .map(|(a, b)| (AnyTransport::Udp(a), AnyTransport::Udp(b))),
+        Some(iface) => Ok((
+            AnyTransport::SocketCan(SocketCanTransport::open(iface)?),
+            AnyTransport::SocketCan(SocketCanTransport::open(iface)?),
+        )),
+    }
+}
+
 /// One measurement with a fresh transport pair.
-async fn run(mode: Mode, n: usize) -> Result<Report, CanError> {
-    let (tx, rx) = UdpTransport::loopback_pair().await?;
+async fn run(link: Option<&str>, mode: Mode, n: usize) -> Result<Report, CanError> {
+    let (tx, rx) = pair(link).await?;
     let frames = (0..n as u32).map(frame).collect::<Result<Vec<_>, _>>()?;
     let rx = Arc::new(rx);
     let start = Instant::now();
@@ -136,19 +155,25 @@ async fn run(mode: Mode, n: usize) -> Result<Report, CanError> {
         recv_secs,
         received,
         sequence_breaks,
-        datagrams: tx.stats().packets_sent,
+        // SocketCAN writes one frame per syscall; its stats count no datagrams.
+        datagrams: if link.is_some() {
+            n as u64
+        } else {
+            tx.stats().packets_sent
+        },
     })
 }
 
 /// Prints a report as text and as one JSON line.
-fn print(r: &Report) {
+fn print(link: Option<&str>, r: &Report) {
     let rate = |count: f64, secs: f64| if secs > 0.0 { count / secs } else { 0.0 };
     let sent_fps = rate(r.frames as f64, r.send_secs);
     let recv_fps = rate(r.received as f64, r.recv_secs);
     let lost = r.frames as u64 - r.received.min(r.frames as u64);
     println!(
-        "{:?}: {} frames in {} datagrams; sent {:.0} frames/s, received {} ({:.0} frames/s), \
+        "{} {:?}: {} frames in {} writes; sent {:.0} frames/s, received {} ({:.0} frames/s), \
          lost {} ({:.2}%), sequence breaks {}",
+        link.unwrap_or("udp"),
         r.mode,
         r.frames,
         r.datagrams,
@@ -160,10 +185,11 @@ fn print(r: &Report) {
         r.sequence_breaks
     );
     let json = serde_json::json!({
-        "bench": "can_udp_loopback_throughput",
+        "bench": "can_throughput",
+        "link": link.unwrap_or("udp"),
         "mode": format!("{:?}", r.mode).to_lowercase(),
         "frames": r.frames,
-        "datagrams": r.datagrams,
+        "writes": r.datagrams,
         "sent_fps": sent_fps.round(),
         "recv_fps": recv_fps.round(),
         "received": r.received,
@@ -173,32 +199,50 @@ fn print(r: &Report) {
     println!("{json}");
 }
 
-/// Reads `--frames N` (default 100 000).
-fn frames_arg() -> Result<usize, String> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    match args.as_slice() {
-        [] => Ok(100_000),
-        [flag, n] if flag == "--frames" => n
-            .parse()
-            .ok()
-            .filter(|&n: &usize| n > 0 && n <= u32::MAX as usize)
-            .ok_or_else(|| format!("--frames `{n}` is not a positive number")),
-        _ => Err("usage: can_throughput [--frames N]".to_owned()),
+/// Command line: frame count (default 100 000) and the SocketCAN interface, if any.
+struct Args {
+    frames: usize,
+    socketcan: Option<String>,
+}
+
+/// Reads `[--frames N] [--socketcan IFACE]`.
+fn args() -> Result<Args, String> {
+    let usage = || "usage: can_throughput [--frames N] [--socketcan IFACE]".to_owned();
+    let mut out = Args {
+        frames: 100_000,
+        socketcan: None,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let value = it.next().ok_or_else(usage)?;
+        match flag.as_str() {
+            "--frames" => {
+                out.frames = value
+                    .parse()
+                    .ok()
+                    .filter(|&n: &usize| n > 0 && n <= u32::MAX as usize)
+                    .ok_or_else(|| format!("--frames `{value}` is not a positive number"))?;
+            }
+            "--socketcan" => out.socketcan = Some(value),
+            _ => return Err(usage()),
+        }
     }
+    Ok(out)
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() -> ExitCode {
-    let n = match frames_arg() {
-        Ok(n) => n,
+    let args = match args() {
+        Ok(a) => a,
         Err(msg) => {
             eprintln!("{msg}");
             return ExitCode::from(2);
         }
     };
     for mode in [Mode::Packed, Mode::Single, Mode::Windowed] {
-        match run(mode, n).await {
-            Ok(report) => print(&report),
+        let link = args.socketcan.as_deref();
+        match run(link, mode, args.frames).await {
+            Ok(report) => print(link, &report),
             Err(e) => {
                 eprintln!("error: {e}");
                 return ExitCode::FAILURE;
