@@ -1,6 +1,8 @@
 //! Log set-up shared by serp's binaries: tracing to stderr, filtered by `RUST_LOG` (default
-//! `info`), as text (ANSI colours only on a terminal, so journald and CI logs stay clean) or
-//! as one JSON object per line.
+//! `info`), as text or as one JSON object per line.
+//!
+//! Text is journald-friendly by itself: ANSI colours only on a terminal, and no timestamp
+//! when stderr is the journal (systemd sets `JOURNAL_STREAM`), which stamps every line itself.
 
 use std::io::IsTerminal;
 
@@ -12,9 +14,9 @@ pub fn init(json: bool) {
         .with_env_filter(filter)
         .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
-    if json {
-        builder.json().init();
-    } else {
-        builder.init();
+    match (json, std::env::var_os("JOURNAL_STREAM").is_some()) {
+        (true, _) => builder.json().init(),
+        (false, true) => builder.without_time().init(),
+        (false, false) => builder.init(),
     }
 }
