@@ -523,11 +523,14 @@ fn system_status(arming: Arming, health: Health) -> MavState {
 
 fn sys_status(s: &Status, period_ms: f64) -> MavMessage {
     let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+    // No geofence: report it healthy (not breached), as ArduPilot does; MAVProxy announces a
+    // "fence breach" otherwise.
+    let health = sensors | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
     let load = (s.tick_p99_ms / period_ms * 1000.0).clamp(0.0, 1000.0) as u16;
     MavMessage::SYS_STATUS(SYS_STATUS_DATA {
         onboard_control_sensors_present: sensors,
         onboard_control_sensors_enabled: sensors,
-        onboard_control_sensors_health: sensors,
+        onboard_control_sensors_health: health,
         load,
         voltage_battery: (s.battery_v * 1000.0).clamp(0.0, 65_534.0) as u16,
         current_battery: -1,

@@ -27,6 +27,7 @@ struct Rig {
     sim: JsonChild,
     daemon: std::process::Child,
     gcs: JsonChild,
+    gcs_port: u16,
     config: PathBuf,
     dir: TempDir,
 }
@@ -139,6 +140,7 @@ impl Rig {
             sim,
             daemon,
             gcs,
+            gcs_port: ports[4],
             config: config_path,
             dir: TempDir(dir),
         };
@@ -601,4 +603,68 @@ fn edit(text: &str, name: &str, value: &str) -> String {
             }
         })
         .collect()
+}
+
+#[test]
+fn mavproxy_connects_and_fetches_the_parameter_table_at_once() {
+    use std::io::BufRead;
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut rig = Rig::start(Setup::default());
+    // MAVProxy takes over the ground-station port from the pymavlink station.
+    let port = rig.gcs_port;
+    rig.gcs.say(r#"{"op": "quit"}"#);
+    std::thread::sleep(Duration::from_millis(500));
+    let dir = rig.dir.0.clone();
+    let mut mavproxy = Command::new("mavproxy.py")
+        .args([
+            "--master",
+            &format!("udpin:127.0.0.1:{port}"),
+            "--non-interactive",
+        ])
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("mavproxy.py (scripts/test installs MAVProxy from PyPI)");
+    let out = mavproxy.stdout.take().expect("piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+            if tx.send((Instant::now(), line)).is_err() {
+                return;
+            }
+        }
+    });
+    let (mut detected, mut received) = (None, None);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let Ok((at, line)) = rx.recv_timeout(left) else {
+            let _ = mavproxy.kill();
+            panic!("MAVProxy did not fetch the parameters (detected: {detected:?})");
+        };
+        if line.contains("Detected vehicle 1:1") {
+            detected = Some(at);
+        }
+        let n = serp_core::params::TABLE.len();
+        if line.contains(&format!("Received {n} parameters")) {
+            received = Some(at);
+        }
+        if line.contains(&format!("Saved {n} parameters to mav.parm")) {
+            break;
+        }
+    }
+    let _ = mavproxy.kill();
+    let _ = mavproxy.wait();
+    let detected = detected.expect("MAVProxy saw the vehicle's heartbeat");
+    let received = received.expect("MAVProxy received the table");
+    let took = received.duration_since(detected).as_secs_f64();
+    println!(
+        "MAVProxy: vehicle detected → {} parameters in {took:.2} s",
+        serp_core::params::TABLE.len()
+    );
+    // Without the FTP NAK MAVProxy waits ≈ 12 s for MAVLink-FTP before falling back.
+    assert!(took < 6.0, "parameter fetch took {took:.2} s");
+    let saved = std::fs::read_to_string(dir.join("mav.parm")).expect("MAVProxy saved mav.parm");
+    assert!(saved.contains("MPC_ETA"), "{saved}");
 }
