@@ -9,6 +9,7 @@ pub mod config;
 pub mod control;
 pub mod control_socket;
 pub mod daemon;
+pub mod demo;
 pub mod dump;
 pub mod events;
 pub mod navigator;

@@ -13,19 +13,27 @@
 //! config's `control_socket`); `params dump` falls back to the config's values when no
 //! daemon runs, and says so on stderr.
 //!
-//! Exit codes: 0 after a clean shutdown (SIGINT/SIGTERM) or a passing check; 2 for a bad
-//! command line or configuration (the message names the file, line and key); 1 when the
-//! daemon could not run (base, sockets) or a task it depends on ended.
+//! ```text
+//! serpd demo  [--scenario PATH] [--gcs URL] [--goal X Y | --no-goal] [--report PATH]
+//!             [--timeout SECONDS]  the daemon against serp-sim, with a report and a plot
+//! ```
+//!
+//! Exit codes: 0 after a clean shutdown (SIGINT/SIGTERM), a passing check or a demo that
+//! reached its goal without a collision; 2 for a bad command line, configuration or scenario
+//! (the message names the file, line and key); 1 when the daemon could not run (base,
+//! sockets), a task it depends on ended, or a demo did not reach its goal.
 
 use clap::{Parser, Subcommand};
 use serp_core::params::PlannerParams;
 use serpd::config::{self, Config, LogFormat};
 use serpd::control_socket::{self, ClientError, Request};
+use serpd::demo;
 use serpd::dump::{self, DumpInfo};
 use std::path::Path;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::SystemTime;
+use tokio::runtime::Runtime;
 
 /// Command line of serpd.
 #[derive(Parser, Debug)]
@@ -78,6 +86,9 @@ enum Command {
         #[command(subcommand)]
         action: ParamsAction,
     },
+    /// Run the daemon against serp-sim: set a goal, follow the run, write a JSON report and
+    /// a PNG of it. Exit code 0 if the goal was reached without a collision.
+    Demo(demo::Options),
 }
 
 #[derive(Subcommand, Debug)]
@@ -130,6 +141,7 @@ fn main() -> ExitCode {
             Ok(())
         }),
         Command::Params { action } => params(action),
+        Command::Demo(options) => run_demo(options, cli.log_format),
     }
 }
 
@@ -146,12 +158,9 @@ where
     block_on(false, f(config.control_socket.clone()))
 }
 
-/// Runs `future` on a fresh runtime (two workers if `multi`, else one thread); exit code 1
-/// with the error on stderr (and in the log) if it fails.
-fn block_on<E: std::fmt::Display>(
-    multi: bool,
-    future: impl std::future::Future<Output = Result<(), E>>,
-) -> ExitCode {
+/// A runtime: two workers (as many as the robot's computer has cores to spare) if `multi`,
+/// else one thread.
+fn runtime(multi: bool) -> Result<Runtime, ExitCode> {
     let mut builder = if multi {
         let mut b = tokio::runtime::Builder::new_multi_thread();
         b.worker_threads(2);
@@ -159,12 +168,21 @@ fn block_on<E: std::fmt::Display>(
     } else {
         tokio::runtime::Builder::new_current_thread()
     };
-    let runtime = match builder.enable_all().build() {
+    builder.enable_all().build().map_err(|e| {
+        eprintln!("serpd: cannot start the runtime: {e}");
+        ExitCode::FAILURE
+    })
+}
+
+/// Runs `future` on a fresh runtime (two workers if `multi`, else one thread); exit code 1
+/// with the error on stderr (and in the log) if it fails.
+fn block_on<E: std::fmt::Display>(
+    multi: bool,
+    future: impl std::future::Future<Output = Result<(), E>>,
+) -> ExitCode {
+    let runtime = match runtime(multi) {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("serpd: cannot start the runtime: {e}");
-            return ExitCode::FAILURE;
-        }
+        Err(code) => return code,
     };
     match runtime.block_on(future) {
         Ok(()) => ExitCode::SUCCESS,
@@ -262,4 +280,20 @@ fn run(path: &Path, log_format: Option<LogFormat>) -> ExitCode {
     };
     serp_hal::logging::init(log_format.unwrap_or(config.log.format) == LogFormat::Json);
     block_on(true, serpd::daemon::run(config))
+}
+
+fn run_demo(options: demo::Options, log_format: Option<LogFormat>) -> ExitCode {
+    let tap = demo::init_logging(log_format == Some(LogFormat::Json));
+    let runtime = match runtime(true) {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    match runtime.block_on(demo::run(options, tap)) {
+        Ok(outcome) if outcome.is_success() => ExitCode::SUCCESS,
+        Ok(_) => ExitCode::FAILURE,
+        Err(e) => {
+            eprintln!("serpd demo: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
 }

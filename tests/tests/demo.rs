@@ -1,0 +1,102 @@
+//! `serpd demo` end to end, as a new user runs it: the `serpd` binary starts `serp-sim` (found
+//! next to it), drives the built-in corridor to its goal, and writes the JSON report and the
+//! PNG of the run.
+
+use serde_json::Value;
+use serp_tests::{binary, free_udp_ports};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Instant;
+
+/// The demo's `--timeout` here [s]: the corridor takes ≈ 20 s.
+const TIMEOUT: f64 = 60.0;
+
+/// `serpd demo ARGS`, with serp-sim's directory first on PATH (the demo looks next to
+/// `serpd` first; prebuilt binaries from `SERP_*_BIN` may live apart). Returns its output and
+/// how long it ran [s].
+fn demo(args: &[&str], report: &Path) -> (Output, f64) {
+    let sim = binary("serp-sim", "serp-sim");
+    let serpd = binary("serpd", "serpd");
+    let dirs = sim.parent().map(Path::to_path_buf).into_iter();
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    let path =
+        std::env::join_paths(dirs.chain(std::env::split_paths(&path))).expect("PATH entries");
+    let began = Instant::now();
+    let out = Command::new(serpd)
+        .arg("demo")
+        .args(args)
+        .arg("--report")
+        .arg(report)
+        .env("PATH", path)
+        .output()
+        .expect("run serpd demo");
+    (out, began.elapsed().as_secs_f64())
+}
+
+/// The tail of a child's output, for failure messages.
+fn tail(bytes: &[u8]) -> String {
+    let text = String::from_utf8_lossy(bytes);
+    let start = text.len().saturating_sub(4000);
+    let start = (start..text.len())
+        .find(|&i| text.is_char_boundary(i))
+        .unwrap_or(0);
+    text[start..].to_owned()
+}
+
+fn report_path(dir: &tempfile::TempDir) -> PathBuf {
+    dir.path().join("out").join("demo-report.json")
+}
+
+#[test]
+fn the_demo_drives_the_corridor_to_its_goal_and_writes_a_report_and_a_plot() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let report = report_path(&dir);
+    // A free port for the operator link: nothing listens, as on a machine without a GCS.
+    let gcs = format!("udpout:127.0.0.1:{}", free_udp_ports(1)[0]);
+    let (out, took) = demo(&["--gcs", &gcs, "--timeout", &TIMEOUT.to_string()], &report);
+    let (stdout, stderr) = (tail(&out.stdout), tail(&out.stderr));
+    let context = format!("stdout:\n{stdout}\nstderr:\n{stderr}");
+    assert_eq!(out.status.code(), Some(0), "{context}");
+    assert!(took < TIMEOUT + 10.0, "took {took:.1} s\n{context}");
+
+    let text = std::fs::read_to_string(&report).unwrap_or_else(|e| panic!("{e}\n{context}"));
+    let r: Value = serde_json::from_str(&text).expect("the report is JSON");
+    assert_eq!(r["reached"], true, "{r}");
+    assert_eq!(r["collided"], false, "{r}");
+    assert_eq!(r["transport"], "udp", "this machine has no vcan0: {r}");
+    assert_eq!(r["scenario"]["name"], "corridor", "{r}");
+    let time = r["time_to_goal_s"].as_f64().unwrap_or(f64::NAN);
+    assert!(time > 0.0 && time < TIMEOUT, "time to goal {time}: {r}");
+    let driven = r["path_length_m"].as_f64().unwrap_or(f64::NAN);
+    assert!(
+        (14.0..20.0).contains(&driven),
+        "15 m from start to goal: {r}"
+    );
+    assert!(r["min_clearance_m"].as_f64() > Some(0.0), "{r}");
+    assert!(r["daemon"]["ticks"].as_u64() > Some(500), "{r}");
+    let events = r["events"].to_string();
+    assert!(events.contains("goal reached"), "{r}");
+
+    let png = std::fs::read(report.with_extension("png")).expect("the PNG next to the report");
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "PNG signature");
+    assert!(png.len() > 4096, "{} bytes", png.len());
+
+    let lines = stdout.lines().filter(|l| l.contains(" m/s ")).count();
+    assert!(lines as f64 >= time - 2.0, "one line a second:\n{stdout}");
+    assert!(stdout.contains("event [info] goal reached"), "{stdout}");
+}
+
+#[test]
+fn a_missing_scenario_file_is_a_usage_error_that_names_it() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let missing = dir.path().join("no-such-scenario.toml");
+    let missing = missing.to_str().expect("UTF-8 temp path");
+    let (out, _) = demo(&["--scenario", missing], &report_path(&dir));
+    let stderr = tail(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains(missing), "{stderr}");
+    assert!(
+        !report_path(&dir).exists(),
+        "no report for a run that never started"
+    );
+}
