@@ -3,6 +3,7 @@
 //! Everything the control tick touches is sized at construction and reused; this crate
 //! does no I/O (no files, no sockets, no async runtime).
 
+pub mod ase;
 pub mod banded;
 pub mod closed_loop;
 pub mod footprint;

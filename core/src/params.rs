@@ -41,6 +41,24 @@ pub enum ParamId {
     Tolerance,
     /// Interior-point iteration cap.
     MaxIter,
+    /// ASE: time limit for reaching a local goal.
+    GoalTime,
+    /// ASE: how long the robot must stand still before it counts as stationary.
+    StallTime,
+    /// ASE: speed below which the robot may count as stationary.
+    StallSpeed,
+    /// ASE: displacement below which the robot may count as stationary.
+    StallDist,
+    /// ASE: clearance below which a tick counts as a near collision.
+    ClearMin,
+    /// ASE: most self-evolution epochs Y before global replanning.
+    Epochs,
+    /// ASE: learning rate ε of the AD step.
+    LearningRate,
+    /// ASE: spacing of the IL epochs (X = its positive multiples).
+    IlEvery,
+    /// ASE: largest factor one epoch may change a tuned value or loss weight by.
+    StepMax,
 }
 
 /// When a change to a parameter can take effect.
@@ -110,7 +128,7 @@ use Scope::{Live, Restart};
 /// Every planner tunable, in fixed order (index = `ParamId as usize`).
 /// Columns: id, MAVLink name, config key, unit, (min, max, default), integer, scope, meaning.
 #[rustfmt::skip]
-pub const TABLE: [ParamSpec; 15] = [
+pub const TABLE: [ParamSpec; 24] = [
     spec(P::QS, "MPC_Q_S", "q_s", "1/m^2", (0.0, 100.0, 1.0), false, Live,
         "weight of the squared deviation from the reference path states"),
     spec(P::PV, "MPC_P_V", "p_v", "s^2/m^2", (0.0, 100.0, 1.0), false, Live,
@@ -141,6 +159,24 @@ pub const TABLE: [ParamSpec; 15] = [
         "interior-point feasibility and gap tolerance"),
     spec(P::MaxIter, "MPC_MAX_ITER", "max_iter", "iterations", (5.0, 200.0, 50.0), true, Live,
         "interior-point iteration cap; hitting it is a failed solve"),
+    spec(P::GoalTime, "ASE_GOAL_TIME", "goal_time", "s", (1.0, 3600.0, 120.0), false, Live,
+        "a local goal not reached within this time is a failure"),
+    spec(P::StallTime, "ASE_STALL_TIME", "stall_time", "s", (0.5, 120.0, 5.0), false, Live,
+        "standing still this long with a goal active is a failure"),
+    spec(P::StallSpeed, "ASE_STALL_SPEED", "stall_speed", "m/s", (0.0, 1.0, 0.05), false, Live,
+        "below this speed the robot may be standing still"),
+    spec(P::StallDist, "ASE_STALL_DIST", "stall_dist", "m", (0.0, 2.0, 0.15), false, Live,
+        "moving less than this over ASE_STALL_TIME is standing still"),
+    spec(P::ClearMin, "ASE_CLEAR_MIN", "clear_min", "m", (0.0, 1.0, 0.05), false, Live,
+        "footprint clearance below this is a near-collision failure (0 or less: a collision)"),
+    spec(P::Epochs, "ASE_EPOCHS", "epochs", "epochs", (1.0, 100.0, 20.0), true, Live,
+        "self-evolution epochs Y before handing over to global replanning"),
+    spec(P::LearningRate, "ASE_LR", "lr", "1", (1.0e-6, 1.0, 0.01), false, Live,
+        "AD learning rate: log-space step per unit of x*dL/dx"),
+    spec(P::IlEvery, "ASE_IL_EVERY", "il_every", "epochs", (1.0, 100.0, 5.0), true, Live,
+        "epochs k that are positive multiples of this are IL epochs, the others AD"),
+    spec(P::StepMax, "ASE_STEP_MAX", "step_max", "1", (1.05, 10.0, 2.0), false, Live,
+        "largest factor by which one epoch may change a tuned value or loss weight"),
 ];
 
 impl ParamId {
@@ -230,10 +266,13 @@ pub fn check(id: ParamId, value: f64) -> Result<(), ParamError> {
     Ok(())
 }
 
-/// Values of every planner tunable; field names are the config keys of [`TABLE`].
+/// Values of every row of [`TABLE`]; field names are the config keys. The MPC's own rows are
+/// fields here, ASE's rows are in [`PlannerParams::ase`] (the MPC ignores them), so that one
+/// value set, one PARAM list and one dump cover the whole table.
 ///
-/// Deserialises from the `[mpc]` table of `config/planner.toml`; missing keys take the table
-/// default, unknown keys are an error. Call [`PlannerParams::validate`] after loading.
+/// Deserialises from the `[mpc]` table of `config/planner.toml` (ASE's rows from its
+/// `[mpc.ase]` sub-table); missing keys take the table default, unknown keys are an error.
+/// Call [`PlannerParams::validate`] after loading.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerParams {
@@ -267,6 +306,39 @@ pub struct PlannerParams {
     pub tolerance: f64,
     /// See [`ParamId::MaxIter`].
     pub max_iter: u32,
+    /// ASE's rows: failure thresholds and the self-evolution settings.
+    pub ase: AseParams,
+}
+
+/// Values of ASE's rows of [`TABLE`] (failure detection and the self-evolution loop); the
+/// `[mpc.ase]` table of `config/planner.toml`. Defaults are the table defaults.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AseParams {
+    /// See [`ParamId::GoalTime`] [s].
+    pub goal_time: f64,
+    /// See [`ParamId::StallTime`] [s].
+    pub stall_time: f64,
+    /// See [`ParamId::StallSpeed`] [m/s].
+    pub stall_speed: f64,
+    /// See [`ParamId::StallDist`] [m].
+    pub stall_dist: f64,
+    /// See [`ParamId::ClearMin`] [m].
+    pub clear_min: f64,
+    /// See [`ParamId::Epochs`].
+    pub epochs: usize,
+    /// See [`ParamId::LearningRate`].
+    pub lr: f64,
+    /// See [`ParamId::IlEvery`].
+    pub il_every: usize,
+    /// See [`ParamId::StepMax`].
+    pub step_max: f64,
+}
+
+impl Default for AseParams {
+    fn default() -> Self {
+        PlannerParams::default().ase
+    }
 }
 
 impl Default for PlannerParams {
@@ -287,6 +359,17 @@ impl Default for PlannerParams {
             relin_tol: 0.0,
             tolerance: 0.0,
             max_iter: 0,
+            ase: AseParams {
+                goal_time: 0.0,
+                stall_time: 0.0,
+                stall_speed: 0.0,
+                stall_dist: 0.0,
+                clear_min: 0.0,
+                epochs: 0,
+                lr: 0.0,
+                il_every: 0,
+                step_max: 0.0,
+            },
         };
         for s in &TABLE {
             p.store(s.id, s.default);
@@ -314,6 +397,15 @@ impl PlannerParams {
             P::RelinTol => self.relin_tol,
             P::Tolerance => self.tolerance,
             P::MaxIter => self.max_iter as f64,
+            P::GoalTime => self.ase.goal_time,
+            P::StallTime => self.ase.stall_time,
+            P::StallSpeed => self.ase.stall_speed,
+            P::StallDist => self.ase.stall_dist,
+            P::ClearMin => self.ase.clear_min,
+            P::Epochs => self.ase.epochs as f64,
+            P::LearningRate => self.ase.lr,
+            P::IlEvery => self.ase.il_every as f64,
+            P::StepMax => self.ase.step_max,
         }
     }
 
@@ -361,6 +453,15 @@ impl PlannerParams {
             P::RelinTol => self.relin_tol = value,
             P::Tolerance => self.tolerance = value,
             P::MaxIter => self.max_iter = value as u32,
+            P::GoalTime => self.ase.goal_time = value,
+            P::StallTime => self.ase.stall_time = value,
+            P::StallSpeed => self.ase.stall_speed = value,
+            P::StallDist => self.ase.stall_dist = value,
+            P::ClearMin => self.ase.clear_min = value,
+            P::Epochs => self.ase.epochs = value as usize,
+            P::LearningRate => self.ase.lr = value,
+            P::IlEvery => self.ase.il_every = value as usize,
+            P::StepMax => self.ase.step_max = value,
         }
     }
 }
@@ -428,9 +529,12 @@ mod tests {
         let text = include_str!("../../config/planner.toml");
         let file: File = toml::from_str(text).expect("config/planner.toml parses");
         let raw: toml::Table = toml::from_str(text).unwrap();
-        let keys = raw["mpc"].as_table().unwrap();
+        let mpc = raw["mpc"].as_table().unwrap();
+        let ase = mpc["ase"].as_table().expect("planner.toml has [mpc.ase]");
+        // Unknown keys are parse errors, so a key in the wrong table fails above.
         for s in &TABLE {
-            assert!(keys.contains_key(s.key), "planner.toml lacks {}", s.key);
+            let written = mpc.contains_key(s.key) || ase.contains_key(s.key);
+            assert!(written, "planner.toml lacks {}", s.key);
             assert_eq!(file.mpc.get(s.id), s.default, "planner.toml {}", s.key);
         }
     }
@@ -445,6 +549,26 @@ mod tests {
         p.set(P::Eta, 2.5).unwrap();
         let text = serde_json::to_string(&p).unwrap();
         assert_eq!(serde_json::from_str::<PlannerParams>(&text).unwrap(), p);
+    }
+
+    #[test]
+    fn ase_rows_are_part_of_the_one_value_set() {
+        let mut p = PlannerParams::default();
+        p.set(P::Epochs, 30.0).unwrap();
+        p.set(P::LearningRate, 0.02).unwrap();
+        assert_eq!((p.ase.epochs, p.ase.lr), (30, 0.02));
+        assert_eq!(p.get(P::Epochs), 30.0);
+        assert!(matches!(
+            p.set(P::IlEvery, 2.5),
+            Err(ParamError::NotInteger { .. })
+        ));
+        assert_eq!(AseParams::default(), PlannerParams::default().ase);
+        assert_eq!(ParamId::find("ASE_STALL_TIME"), Some(P::StallTime));
+        let text = "q_s = 2.0\n[ase]\nstall_time = 8.0\n";
+        let q: PlannerParams = toml::from_str(text).unwrap();
+        assert_eq!((q.q_s, q.ase.stall_time), (2.0, 8.0));
+        let err = toml::from_str::<PlannerParams>("[ase]\nstall = 1.0\n").unwrap_err();
+        assert!(err.to_string().contains("stall"), "{err}");
     }
 
     #[test]

@@ -1,0 +1,331 @@
+//! ASE end to end: failure detection on closed-loop runs, AD on the exact gradient of a real
+//! MPC tick, and the demonstration of the paper's local replanning — a Hunter with
+//! NeuPAN-like weights stalls before a narrow gap, and ASE epochs (AD + offline IL), each
+//! verified by re-running the closed loop from the start, find parameters that pass.
+
+mod common;
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
+
+use common::*;
+use counting_alloc::counted;
+use nalgebra::Vector2;
+use serp_core::ase::failure::Sample;
+use serp_core::ase::{
+    Ase, AseSettings, Epoch, EpochInput, EpochKind, EpochRecord, Failure, FailureDetector,
+    FailureKind, FailureThresholds, OfflineAdvisor, Outcome, Status, Tunables,
+};
+use serp_core::closed_loop::{self, Scenario, Sensor};
+use serp_core::kinematics::Control;
+use serp_core::kinematics::Pose;
+use serp_core::mpc::{Mpc, RefPoint, StepInput};
+use serp_core::params::PlannerParams;
+use serp_core::reference::PathTracker;
+use serp_core::sensitivity::{LossWeights, Sensitivity};
+
+/// Width of the gap [m]: 0.23 m each side of the 0.745 m wide Hunter.
+const GAP: f64 = 1.2;
+
+/// A 2.5 m corridor along +x, closed at x = 6 m by two boxes that leave a centred gap.
+fn gap_world() -> World {
+    let mut w = World::default();
+    w.wall((-1.0, -1.25), (16.0, -1.25));
+    w.wall((-1.0, 1.25), (16.0, 1.25));
+    w.rect((6.0, GAP / 2.0), (6.4, 1.25));
+    w.rect((6.0, -1.25), (6.4, -GAP / 2.0));
+    w
+}
+
+/// The Hunter driving the corridor's centre line through the gap with `params`.
+fn gap_scenario(w: &World, params: PlannerParams) -> Scenario {
+    let path = [(0.0, 0.0), (14.0, 0.0)];
+    let mut s = hunter_scenario(w, &path, (0.0, 0.0, 0.0), (14.0, 0.0, 0.0));
+    s.params = params;
+    s.max_steps = 400;
+    s
+}
+
+/// NeuPAN's weights (η = 10, d_max = 1 m), otherwise the table defaults.
+fn neupan() -> PlannerParams {
+    let mut p = PlannerParams::default();
+    (p.eta, p.d_max) = (10.0, 1.0);
+    p
+}
+
+/// Thresholds for a 14 m drive at 1 m/s.
+fn thresholds() -> FailureThresholds {
+    FailureThresholds {
+        goal_time: 30.0,
+        ..FailureThresholds::default()
+    }
+}
+
+/// Runs the scenario from the start, feeding the detector every tick: `verify_plan`.
+fn attempt(s: &Scenario, detector: &mut FailureDetector) -> Option<Failure> {
+    detector.begin(Tunables::of(&s.params));
+    let fp = &s.robot.footprint;
+    let summary = closed_loop::run(s, |r| {
+        let pose = Pose::new(r.state[0], r.state[1], r.state[2]);
+        let clearance = s
+            .obstacles
+            .iter()
+            .map(|p| fp.signed_distance(pose, *p))
+            .fold(f64::INFINITY, f64::min);
+        let to_goal = (pose.x - s.goal.x).hypot(pose.y - s.goal.y);
+        let sample = Sample {
+            time: r.t,
+            pose,
+            speed: r.control[0],
+            command: Control {
+                v: r.control[0],
+                steer: r.control[1],
+            },
+            clearance,
+            obstacles: &s.obstacles,
+            goal_distance: (to_goal > s.goal_tolerance).then_some(to_goal),
+            target_seen: None,
+            loss: None,
+        };
+        detector
+            .observe(&sample)
+            .expect("finite closed-loop sample");
+    })
+    .expect("scenario runs");
+    let failure = detector.failure().cloned();
+    assert!(
+        failure.is_some() || summary.reached,
+        "neither failed nor arrived: {summary:?}"
+    );
+    failure
+}
+
+/// The MPC solved once at the failing tick (pose and command of the failure context).
+fn failing_tick(s: &Scenario, failure: &Failure) -> Mpc {
+    let tick = failure.context.tick;
+    let mut mpc = Mpc::new(s.robot.clone(), s.params).unwrap();
+    let mut tracker = PathTracker::new(&s.path).unwrap();
+    let mut reference = vec![RefPoint::default(); s.params.horizon];
+    let decel = 0.5 * s.robot.max_accel;
+    tracker.reference(tick.pose, s.ref_speed, decel, s.params.dt, &mut reference);
+    let mut sensor = Sensor::new(s.params.max_points, s.sensing_range);
+    let input = StepInput {
+        pose: tick.pose,
+        last_control: tick.command,
+        reference: &reference,
+        obstacles: sensor.sense(tick.pose, &s.obstacles),
+    };
+    mpc.step(&input).unwrap();
+    mpc
+}
+
+fn print_table(history: &[EpochRecord]) {
+    eprintln!(
+        "{:>2} {:>2} {:<12} {:>9} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} {:>5} {:>5} | {:>4} {:>4} {:>4} {:>4} | outcome",
+        "k",
+        "",
+        "failure",
+        "L",
+        "dL/dq_s",
+        "dL/dp_v",
+        "dL/deta",
+        "q_s",
+        "p_v",
+        "eta",
+        "d_max",
+        "d_min",
+        "α",
+        "β",
+        "γ",
+        "ω"
+    );
+    for r in history {
+        let (p, w, g) = (&r.params, &r.weights, &r.gradient);
+        eprintln!(
+            "{:>2} {:>2} {:<12} {:>9.3} {:>8.3} {:>8.3} {:>8.3} | {:>6.3} {:>6.3} {:>6.3} {:>5.3} {:>5.3} | {:>4.2} {:>4.2} {:>4.2} {:>4.2} | {:?}",
+            r.k,
+            format!("{:?}", r.kind).to_uppercase(),
+            r.failure.name(),
+            r.loss,
+            g.q_s,
+            g.p_v,
+            g.eta,
+            p.q_s,
+            p.p_v,
+            p.eta,
+            p.d_max,
+            p.d_min,
+            w.alpha,
+            w.beta,
+            w.gamma,
+            w.omega,
+            r.outcome
+        );
+        eprintln!("      {}", r.reason);
+    }
+}
+
+/// Local replanning from the NeuPAN stall: ASE epochs, each retried from the start of the
+/// course. The epoch history, and the verified P if one was found within Y epochs.
+fn self_evolve(settings: AseSettings) -> (Vec<EpochRecord>, Option<Tunables>) {
+    let w = gap_world();
+    let mut s = gap_scenario(&w, neupan());
+    let mut detector = FailureDetector::new(thresholds(), 50).unwrap();
+    let mut failure = attempt(&s, &mut detector).expect("NeuPAN weights fail");
+    assert_eq!(
+        failure.kind,
+        FailureKind::Stationary,
+        "{}",
+        failure.summary()
+    );
+    assert!(failure.context.tick.pose.x < 5.0, "{}", failure.summary());
+    eprintln!(
+        "P(0) = {:?}\n  {}",
+        Tunables::of(&s.params),
+        failure.summary()
+    );
+    let mut ase = Ase::new(Tunables::of(&s.params), LossWeights::default(), settings).unwrap();
+    let verified = loop {
+        let mut mpc = failing_tick(&s, &failure);
+        let mut sens = Sensitivity::new(&mpc);
+        let evaluation = ase.evaluate(&mut mpc, &mut sens, s.goal).unwrap();
+        let input = EpochInput {
+            failure: &failure,
+            evaluation,
+        };
+        let Epoch { params, .. } = ase.next(&input, &OfflineAdvisor).unwrap();
+        s.params = params.apply(&s.params).unwrap();
+        let outcome = match attempt(&s, &mut detector) {
+            None => Outcome::Verified,
+            Some(f) => {
+                failure = f;
+                Outcome::Failed(failure.kind)
+            }
+        };
+        match ase.record(outcome).unwrap() {
+            Status::Verified(p) => break Some(p),
+            Status::Failed => {}
+            Status::Exhausted => break None,
+        }
+    };
+    print_table(ase.history());
+    let history = ase.history();
+    assert!(history.iter().all(|r| r.status_text().len() <= 50));
+    for r in history {
+        assert_eq!(
+            r.kind == EpochKind::Il,
+            settings.is_il(r.k),
+            "epoch {}",
+            r.k
+        );
+    }
+    (history.to_vec(), verified)
+}
+
+#[test]
+fn ase_repairs_neupan_weights_that_stall_before_a_narrow_gap() {
+    let settings = AseSettings::default();
+    assert_eq!((settings.epochs, settings.il_every), (20, 5));
+    let (history, verified) = self_evolve(settings);
+    let verified = verified.expect("verified within Y epochs");
+    assert!(history.len() <= 20);
+    assert!(history.iter().any(|r| r.kind == EpochKind::Il));
+    assert_eq!(history.last().unwrap().outcome, Some(Outcome::Verified));
+    eprintln!("verified after {} epochs: {verified:?}", history.len());
+    // The verified parameters drive the course cleanly, checked independently with parry2d.
+    let w = gap_world();
+    assert_drives(&gap_scenario(&w, verified.apply(&neupan()).unwrap()), &w);
+}
+
+#[test]
+fn ad_alone_settles_in_a_bad_optimum_and_exhausts() {
+    let settings = AseSettings {
+        il_every: 100,
+        ..AseSettings::default()
+    };
+    let (history, verified) = self_evolve(settings);
+    assert_eq!(verified, None);
+    assert_eq!(history.len(), 20);
+    assert!(history.iter().all(|r| r.kind == EpochKind::Ad));
+}
+
+#[test]
+fn default_weights_pass_the_gap_without_a_failure() {
+    let w = gap_world();
+    let mut detector = FailureDetector::new(thresholds(), 50).unwrap();
+    let s = gap_scenario(&w, PlannerParams::default());
+    assert_eq!(attempt(&s, &mut detector), None);
+}
+
+/// The NeuPAN stall and the MPC solved at its failing tick.
+fn stalled_tick() -> (Scenario, Failure, Mpc) {
+    let w = gap_world();
+    let s = gap_scenario(&w, neupan());
+    let mut detector = FailureDetector::new(thresholds(), 50).unwrap();
+    let failure = attempt(&s, &mut detector).expect("NeuPAN weights fail");
+    let mpc = failing_tick(&s, &failure);
+    (s, failure, mpc)
+}
+
+#[test]
+fn ad_descends_on_the_real_loss_as_the_gradient_predicts() {
+    let (s, failure, mut mpc) = stalled_tick();
+    let mut sens = Sensitivity::new(&mpc);
+    let settings = AseSettings {
+        lr: 1e-4,
+        il_every: 100,
+        ..AseSettings::default()
+    };
+    let mut ase = Ase::new(Tunables::of(&s.params), LossWeights::default(), settings).unwrap();
+    let mut previous = ase.evaluate(&mut mpc, &mut sens, s.goal).unwrap();
+    for _ in 0..10 {
+        let before = *ase.params();
+        let input = EpochInput {
+            failure: &failure,
+            evaluation: previous,
+        };
+        let epoch = ase.next(&input, &OfflineAdvisor).unwrap();
+        assert_eq!(epoch.kind, EpochKind::Ad);
+        ase.record(Outcome::Failed(failure.kind)).unwrap();
+        // Re-solved at the same tick with the new P (finite difference along the step).
+        let now = ase.evaluate(&mut mpc, &mut sens, s.goal).unwrap();
+        let g = previous.grad;
+        let step = [
+            epoch.params.q_s - before.q_s,
+            epoch.params.p_v - before.p_v,
+            epoch.params.eta - before.eta,
+        ];
+        let predicted = g.q_s * step[0] + g.p_v * step[1] + g.eta * step[2];
+        let actual = now.loss - previous.loss;
+        eprintln!(
+            "L {:.6} -> {:.6}: change {actual:.3e}, predicted {predicted:.3e}",
+            previous.loss, now.loss
+        );
+        assert!(actual < 0.0, "not a descent: {actual}");
+        assert!(
+            (actual - predicted).abs() <= 0.1 * predicted.abs(),
+            "{actual} vs {predicted}"
+        );
+        previous = now;
+    }
+}
+
+#[test]
+fn observing_a_tick_allocates_nothing() {
+    let mut detector = FailureDetector::new(FailureThresholds::default(), 16).unwrap();
+    let points = [Vector2::new(3.0, 1.0); 64];
+    let sample = |i: usize| Sample {
+        time: i as f64 * 0.05,
+        pose: Pose::new(i as f64 * 0.05, 0.0, 0.0),
+        speed: 1.0,
+        command: Control { v: 1.0, steer: 0.0 },
+        clearance: 0.8,
+        obstacles: &points,
+        goal_distance: Some(10.0),
+        target_seen: None,
+        loss: Some(3.0),
+    };
+    let (fired, allocations) =
+        counted(|| (0..200).any(|i| detector.observe(&sample(i)).unwrap().is_some()));
+    assert!(!fired);
+    assert_eq!(allocations, 0);
+}
