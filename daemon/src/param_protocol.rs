@@ -39,8 +39,8 @@ use std::time::{Duration, Instant};
 /// PARAM_VALUEs a running list sends per burst.
 pub const LIST_BURST: usize = 2;
 /// Least time between two bursts of a running list. With [`LIST_BURST`] this caps the list at
-/// 100 PARAM_VALUE/s (≈ 3.7 kB/s of MAVLink 2, inside a 57600-baud telemetry radio); the 15
-/// rows take ≈ 140 ms.
+/// 100 PARAM_VALUE/s (≈ 3.7 kB/s of MAVLink 2, inside a 57600-baud telemetry radio); the 24
+/// rows take ≈ 240 ms.
 pub const LIST_PERIOD: Duration = Duration::from_millis(20);
 
 /// Every value is announced and accepted as this type.
@@ -466,7 +466,7 @@ mod tests {
         assert_eq!(field_name(&values(&out)[0].param_id), "MPC_HORIZON");
         for ignored in [
             read("MPC_NOPE", -1),
-            read("", 15),
+            read("", TABLE.len() as i16),
             read("", -2),
             read("q_s", -1),
         ] {
