@@ -10,6 +10,8 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+pub mod serpd;
+
 /// Path of a workspace binary: `$SERP_<NAME>_BIN` if set (prebuilt, e.g. inside the VM,
 /// where cargo cannot run), else built now with the same profile as this test.
 pub fn binary(package: &str, name: &str) -> PathBuf {
@@ -39,9 +41,13 @@ fn artefact(package: &str, kind: &str, name: &str, subdir: &str) -> PathBuf {
         status.success(),
         "cargo build -p {package} {kind} {name} failed"
     );
-    let target = std::env::var("CARGO_TARGET_DIR").map_or(repo().join("target"), PathBuf::from);
     let profile = if release { "release" } else { "debug" };
-    target.join(profile).join(subdir).join(name)
+    target_dir().join(profile).join(subdir).join(name)
+}
+
+/// Cargo's target directory: `$CARGO_TARGET_DIR`, else `target/` in the repository.
+pub fn target_dir() -> PathBuf {
+    std::env::var("CARGO_TARGET_DIR").map_or(repo().join("target"), PathBuf::from)
 }
 
 /// The repository root.

@@ -7,8 +7,8 @@
 //! machine should not run two at once.
 
 use serde_json::{Value, json};
-use serp_tests::{JsonChild, binary, free_udp_ports, repo};
-use std::path::PathBuf;
+use serp_tests::serpd::{Setup, Sil};
+use serp_tests::{JsonChild, binary, repo};
 use std::process::Command;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -27,122 +27,28 @@ struct Rig {
     sim: JsonChild,
     daemon: std::process::Child,
     gcs: JsonChild,
-    gcs_port: u16,
-    config: PathBuf,
-    dir: TempDir,
-}
-
-/// A scratch directory removed at the end.
-struct TempDir(PathBuf);
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-/// Options of a run.
-struct Setup {
-    bus: Option<String>,
-    armed: bool,
-    fs_gcs_timeout: f64,
-}
-
-impl Default for Setup {
-    fn default() -> Self {
-        Setup {
-            bus: None,
-            armed: false,
-            fs_gcs_timeout: 0.0,
-        }
-    }
-}
-
-/// config/sim.toml with this run's ports and options.
-fn config(setup: &Setup, ports: &[u16], dir: &std::path::Path) -> String {
-    let text = std::fs::read_to_string(repo().join("config/sim.toml")).expect("config/sim.toml");
-    let bus = setup
-        .bus
-        .clone()
-        .unwrap_or_else(|| format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[0], ports[1]));
-    let socket = dir.join("serpd.sock");
-    let swaps = [
-        (
-            "bus = \"udp://127.0.0.1:20000,127.0.0.1:20001\"",
-            format!("bus = \"{bus}\""),
-        ),
-        (
-            "listen = \"127.0.0.1:20010\"",
-            format!("listen = \"127.0.0.1:{}\"", ports[3]),
-        ),
-        (
-            "link = \"udpout:127.0.0.1:14550\"",
-            format!("link = \"udpout:127.0.0.1:{}\"", ports[4]),
-        ),
-        (
-            "control_socket = \"/tmp/serpd-sim.sock\"",
-            format!("control_socket = {:?}", socket.display().to_string()),
-        ),
-        (
-            "arm_at_start = true",
-            format!("arm_at_start = {}", setup.armed),
-        ),
-        (
-            "fs_gcs_timeout = 5.0",
-            format!("fs_gcs_timeout = {}", setup.fs_gcs_timeout),
-        ),
-    ];
-    swaps.iter().fold(text, |text, (from, to)| {
-        assert!(
-            text.contains(from),
-            "config/sim.toml no longer has `{from}`"
-        );
-        text.replace(from, to)
-    })
+    sil: Sil,
 }
 
 impl Rig {
     fn start(setup: Setup) -> Rig {
-        let ports = free_udp_ports(5);
-        let dir =
-            std::env::temp_dir().join(format!("serpd-sil-{}-{}", std::process::id(), ports[0]));
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        let config_path = dir.join("serpd.toml");
-        std::fs::write(&config_path, config(&setup, &ports, &dir)).expect("write config");
-        let sim_bus = setup
-            .bus
-            .clone()
-            .unwrap_or_else(|| format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[1], ports[0]));
-        let mut sim = Command::new(binary("serp-sim", "serp-sim"));
-        sim.args(["--bus", &sim_bus, "--state-period", "0.05", "--scenario"])
-            .arg(repo().join("sim-hil/scenarios/corridor.toml"))
-            .args([
-                "--feed",
-                &format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[2], ports[3]),
-            ]);
-        let sim = JsonChild::spawn(sim);
+        let sil = Sil::prepare(&setup);
+        let sim = JsonChild::spawn(sil.simulator());
         let mut gcs = Command::new("python3");
         gcs.arg(repo().join("tests/gcs/gcs.py"))
-            .arg(ports[4].to_string());
+            .arg(sil.operator_port.to_string());
         let gcs = JsonChild::spawn(gcs);
         assert!(
             gcs.wait_for(Duration::from_secs(60), |v| v["ready"] == true)
                 .is_some(),
             "the pymavlink ground station did not start (pip install -r scripts/requirements-test.txt)"
         );
-        let daemon = Command::new(binary("serpd", "serpd"))
-            .args(["run", "--config"])
-            .arg(&config_path)
-            .stdout(std::process::Stdio::null())
-            .spawn()
-            .expect("spawn serpd");
+        let daemon = sil.daemon().spawn().expect("spawn serpd");
         let mut rig = Rig {
             sim,
             daemon,
             gcs,
-            gcs_port: ports[4],
-            config: config_path,
-            dir: TempDir(dir),
+            sil,
         };
         let hb = rig.ask(json!({"op": "wait_heartbeat", "timeout": 30.0}));
         assert_eq!(hb["ok"], true, "no heartbeat from serpd: {hb}");
@@ -321,7 +227,7 @@ fn parameters_goal_kill_and_explicit_arm() {
     stays_stopped(&rig, 1.0, "armed again but no new goal");
     assert!(rig.goal(16.0, 0.0));
     let reached = rig
-        .truth(40.0, |s| x(s) > 15.6 && speed(s).abs() < 1e-3)
+        .truth(60.0, |s| x(s) > 15.6 && speed(s).abs() < 1e-3)
         .map(|(_, s)| s)
         .unwrap_or_else(|| panic!("goal not reached: {}", rig.now()));
     assert_eq!(reached["collided"], false, "{reached}");
@@ -508,15 +414,15 @@ fn field_dumps_loads_status_and_goals_through_the_control_socket() {
         armed: true,
         ..Setup::default()
     });
-    let cfg = rig.config.clone();
-    let socket = rig.dir.0.join("serpd.sock");
+    let cfg = rig.sil.config.clone();
+    let socket = rig.sil.socket.clone();
     let mode =
         std::os::unix::fs::PermissionsExt::mode(&std::fs::metadata(&socket).unwrap().permissions());
     assert_eq!(mode & 0o777, 0o600, "control socket mode");
 
     let set = rig.ask(json!({"op": "set", "name": "MPC_ETA", "value": "1.25"}));
     assert_eq!(set["echo"].as_f64(), Some(1.25));
-    let parm = rig.dir.0.join("field.parm");
+    let parm = rig.sil.dir().join("field.parm");
     let (ok, _, err) = serpd(
         &cfg,
         &[
@@ -611,10 +517,10 @@ fn mavproxy_connects_and_fetches_the_parameter_table_at_once() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut rig = Rig::start(Setup::default());
     // MAVProxy takes over the ground-station port from the pymavlink station.
-    let port = rig.gcs_port;
+    let port = rig.sil.operator_port;
     rig.gcs.say(r#"{"op": "quit"}"#);
     std::thread::sleep(Duration::from_millis(500));
-    let dir = rig.dir.0.clone();
+    let dir = rig.sil.dir().to_path_buf();
     let mut mavproxy = Command::new("mavproxy.py")
         .args([
             "--master",

@@ -1,0 +1,146 @@
+//! serpd against the simulator: one run's configuration (`config/sim.toml` with free ports,
+//! a control socket of its own and the run's options) in a scratch directory, and the
+//! commands that start `serp-sim` on the corridor scenario and `serpd run` to match.
+
+use crate::{binary, free_udp_ports, repo};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+/// Options of a run.
+pub struct Setup {
+    /// CAN bus of both sides (e.g. `vcan0`); `None` for a UDP link on free ports.
+    pub bus: Option<String>,
+    /// `safety.arm_at_start`.
+    pub armed: bool,
+    /// `operator.fs_gcs_timeout` [s]; 0 switches the failsafe off.
+    pub fs_gcs_timeout: f64,
+}
+
+impl Default for Setup {
+    fn default() -> Self {
+        Setup {
+            bus: None,
+            armed: false,
+            fs_gcs_timeout: 0.0,
+        }
+    }
+}
+
+/// A scratch directory removed at the end.
+struct TempDir(PathBuf);
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The files and ports of one run; the scratch directory goes when this is dropped.
+pub struct Sil {
+    dir: TempDir,
+    /// serpd's configuration file.
+    pub config: PathBuf,
+    /// serpd's control socket.
+    pub socket: PathBuf,
+    /// Where serpd's operator link sends (`udpout`): the ground station listens here.
+    pub operator_port: u16,
+    sim_bus: String,
+    feed: String,
+}
+
+impl Sil {
+    /// Picks free ports and writes the run's configuration.
+    pub fn prepare(setup: &Setup) -> Sil {
+        let ports = free_udp_ports(5);
+        let dir =
+            std::env::temp_dir().join(format!("serpd-sil-{}-{}", std::process::id(), ports[0]));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let config = dir.join("serpd.toml");
+        let socket = dir.join("serpd.sock");
+        std::fs::write(&config, config_text(setup, &ports, &socket)).expect("write config");
+        let sim_bus = setup
+            .bus
+            .clone()
+            .unwrap_or_else(|| format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[1], ports[0]));
+        Sil {
+            dir: TempDir(dir),
+            config,
+            socket,
+            operator_port: ports[4],
+            sim_bus,
+            feed: format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[2], ports[3]),
+        }
+    }
+
+    /// The scratch directory (for files a test makes).
+    pub fn dir(&self) -> &Path {
+        &self.dir.0
+    }
+
+    /// `serp-sim` on the corridor scenario, printing ground truth every 50 ms.
+    pub fn simulator(&self) -> Command {
+        let mut sim = Command::new(binary("serp-sim", "serp-sim"));
+        sim.args([
+            "--bus",
+            &self.sim_bus,
+            "--state-period",
+            "0.05",
+            "--scenario",
+        ])
+        .arg(repo().join("sim-hil/scenarios/corridor.toml"))
+        .args(["--feed", &self.feed]);
+        sim
+    }
+
+    /// `serpd run` with this run's configuration, stdout discarded.
+    pub fn daemon(&self) -> Command {
+        let mut daemon = Command::new(binary("serpd", "serpd"));
+        daemon
+            .args(["run", "--config"])
+            .arg(&self.config)
+            .stdout(Stdio::null());
+        daemon
+    }
+}
+
+/// config/sim.toml with this run's ports, control socket and options.
+fn config_text(setup: &Setup, ports: &[u16], socket: &Path) -> String {
+    let text = std::fs::read_to_string(repo().join("config/sim.toml")).expect("config/sim.toml");
+    let bus = setup
+        .bus
+        .clone()
+        .unwrap_or_else(|| format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[0], ports[1]));
+    let swaps = [
+        (
+            "bus = \"udp://127.0.0.1:20000,127.0.0.1:20001\"",
+            format!("bus = \"{bus}\""),
+        ),
+        (
+            "listen = \"127.0.0.1:20010\"",
+            format!("listen = \"127.0.0.1:{}\"", ports[3]),
+        ),
+        (
+            "link = \"udpout:127.0.0.1:14550\"",
+            format!("link = \"udpout:127.0.0.1:{}\"", ports[4]),
+        ),
+        (
+            "control_socket = \"/tmp/serpd-sim.sock\"",
+            format!("control_socket = {:?}", socket.display().to_string()),
+        ),
+        (
+            "arm_at_start = true",
+            format!("arm_at_start = {}", setup.armed),
+        ),
+        (
+            "fs_gcs_timeout = 5.0",
+            format!("fs_gcs_timeout = {}", setup.fs_gcs_timeout),
+        ),
+    ];
+    swaps.iter().fold(text, |text, (from, to)| {
+        assert!(
+            text.contains(from),
+            "config/sim.toml no longer has `{from}`"
+        );
+        text.replace(from, to)
+    })
+}
