@@ -139,14 +139,20 @@ impl<B: Base> ControlLoop<B> {
         })
     }
 
-    /// Runs at `config.rate` until the task is dropped.
-    pub async fn run(mut self) {
+    /// Runs at `config.rate` until `stop` turns true (or its sender is gone).
+    pub async fn run(mut self, mut stop: watch::Receiver<bool>) {
         let period = Duration::from_secs_f64(1.0 / self.config.rate);
         let mut tick = interval(period);
         tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
         let mut due = Instant::now();
         loop {
-            tick.tick().await;
+            tokio::select! {
+                _ = tick.tick() => {}
+                changed = stop.wait_for(|s| *s) => {
+                    let _ = changed;
+                    return;
+                }
+            }
             let began = Instant::now();
             let late = began.saturating_duration_since(due);
             self.tick(began);

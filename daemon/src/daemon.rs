@@ -22,6 +22,7 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::UdpSocket;
+use tokio::sync::watch;
 use tokio::task::JoinSet;
 use tracing::{error, info};
 
@@ -64,6 +65,8 @@ pub struct Daemon {
     shared: Arc<Shared>,
     base: Arc<AnyBase>,
     tasks: JoinSet<&'static str>,
+    /// Ends the control loop and the navigator (they run on threads of their own).
+    stop: watch::Sender<bool>,
 }
 
 impl Daemon {
@@ -119,14 +122,10 @@ impl Daemon {
             control_socket::serve(socket, s, health).await;
             "control socket"
         });
-        tasks.spawn(async move {
-            control.run().await;
-            "control loop"
-        });
-        tasks.spawn(async move {
-            navigator.run().await;
-            "navigator"
-        });
+        let (stop, stopped) = watch::channel(false);
+        let halt = stopped.clone();
+        tasks.spawn_blocking(move || on_own_thread("control loop", control.run(halt)));
+        tasks.spawn_blocking(move || on_own_thread("navigator", navigator.run(stopped)));
         tasks.spawn(perception(feed, shared.clone()));
         tasks.spawn(watch_base(shared.clone(), base.clone()));
         tasks.spawn(async move {
@@ -142,6 +141,7 @@ impl Daemon {
             shared,
             base,
             tasks,
+            stop,
         })
     }
 
@@ -165,9 +165,25 @@ impl Daemon {
             .kill(&*self.base, StopReason::Shutdown)
             .await;
         info!("base stopped; exiting");
+        let _ = self.stop.send(true);
         self.tasks.abort_all();
+        while self.tasks.join_next().await.is_some() {}
         outcome
     }
+}
+
+/// Runs `task` on the calling (blocking-pool) thread with a runtime of its own: the control
+/// loop's and the navigator's compute then never occupies the workers that carry the operator
+/// link, so a kill datagram is read at once. Returns `name` when the task ends.
+fn on_own_thread(name: &'static str, task: impl Future<Output = ()>) -> &'static str {
+    match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(runtime) => runtime.block_on(task),
+        Err(e) => error!(error = %e, "cannot start the {name} runtime"),
+    }
+    name
 }
 
 async fn perception(socket: UdpSocket, shared: Arc<Shared>) -> &'static str {

@@ -70,14 +70,15 @@ impl Navigator {
         })
     }
 
-    /// Runs until the task is dropped.
-    pub async fn run(mut self) {
+    /// Runs until `stop` turns true (or its sender is gone).
+    pub async fn run(mut self, mut stop: watch::Receiver<bool>) {
         let mut scans = interval(SCAN_PERIOD);
         scans.set_missed_tick_behavior(MissedTickBehavior::Skip);
         let mut next_plan = Instant::now();
         loop {
             tokio::select! {
                 _ = scans.tick() => {}
+                _ = stop.wait_for(|s| *s) => return,
                 changed = self.goal.changed() => {
                     if changed.is_err() {
                         return;
