@@ -173,6 +173,11 @@ fn parameters_goal_kill_and_explicit_arm() {
     rig.expect_text("outside [0, 100]", 3.0);
     let read = rig.ask(json!({"op": "params"}));
     assert_eq!(read["values"]["MPC_ETA"].as_f64(), Some(1.5));
+    // Back to the default before driving: with η = 1.5 the Hunter can stall in front of the
+    // corridor's 1.2 m door (the failure ASE is for), which is not what this test is about.
+    let set = rig.ask(json!({"op": "set", "name": "MPC_ETA", "value": 1.0}));
+    assert_eq!(set["echo"].as_f64(), Some(1.0));
+    rig.expect_text("planner uses params v2", 3.0);
 
     // Disarmed: a goal is refused and nothing moves.
     assert!(
