@@ -28,6 +28,9 @@ struct Rig {
     daemon: std::process::Child,
     gcs: JsonChild,
     sil: Sil,
+    /// How long to wait for an answer (COMMAND_ACK, target echo) [s]: longer inside the VM,
+    /// whose CPU is emulated.
+    patience: f64,
 }
 
 impl Rig {
@@ -44,11 +47,13 @@ impl Rig {
             "the pymavlink ground station did not start (pip install -r scripts/requirements-test.txt)"
         );
         let daemon = sil.daemon().spawn().expect("spawn serpd");
+        let patience = if setup.bus.is_some() { 5.0 } else { 1.0 };
         let mut rig = Rig {
             sim,
             daemon,
             gcs,
             sil,
+            patience,
         };
         let hb = rig.ask(json!({"op": "wait_heartbeat", "timeout": 30.0}));
         assert_eq!(hb["ok"], true, "no heartbeat from serpd: {hb}");
@@ -68,12 +73,14 @@ impl Rig {
     }
 
     fn command(&mut self, cmd: u32, p1: f64, p2: f64) -> Value {
-        self.ask(json!({"op": "command", "cmd": cmd, "p1": p1, "p2": p2}))
+        let timeout = self.patience;
+        self.ask(json!({"op": "command", "cmd": cmd, "p1": p1, "p2": p2, "timeout": timeout}))
     }
 
     fn goal(&mut self, x: f64, y: f64) -> bool {
         // LOCAL_NED: north = x, east = −y.
-        self.ask(json!({"op": "goal", "x": x, "y": -y}))["echoed"] == true
+        let timeout = self.patience;
+        self.ask(json!({"op": "goal", "x": x, "y": -y, "timeout": timeout}))["echoed"] == true
     }
 
     /// Waits for a STATUSTEXT containing `contains`; fails with every text seen so far.
