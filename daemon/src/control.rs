@@ -232,10 +232,10 @@ impl<B: Base> ControlLoop<B> {
             NavKind::Goal(goal) if self.shared.safety.arming().is_armed() => {
                 self.set_goal(Some((request.seq, goal)));
             }
-            NavKind::Goal(_) => self
-                .shared
-                .events
-                .emit(Severity::Warning, format_args!("goal refused: not armed")),
+            NavKind::Goal(_) => self.shared.events.emit(
+                Severity::Warning,
+                format_args!("goal dropped: disarmed before it began"),
+            ),
             NavKind::Hold(reason) => {
                 self.drop_goal();
                 let why = match reason {
