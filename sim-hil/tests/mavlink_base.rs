@@ -38,6 +38,21 @@ async fn started() -> (ArduRoverLink, MavlinkBase) {
     (sim, base.expect("start-up completes"))
 }
 
+/// The other way round: the driver listening (`udpin`, on the returned port), the emulator
+/// sending to it.
+async fn started_listening() -> (ArduRoverLink, MavlinkBase, u16) {
+    let port = free_port();
+    let driver = tokio::spawn(async move {
+        MavlinkBase::start(&format!("udpin:127.0.0.1:{port}"), MavlinkConfig::hunter2()).await
+    });
+    sleep(Duration::from_millis(50)).await;
+    let sim = ArduRoverLink::spawn(&format!("udpout:127.0.0.1:{port}"), ArduRover::hunter2())
+        .await
+        .expect("emulator connects");
+    let base = driver.await.expect("task").expect("start-up completes");
+    (sim, base, port)
+}
+
 /// Waits for `want`, failing after `within`; returns how long it took.
 async fn wait_health(base: &MavlinkBase, want: Health, within: Duration) -> Duration {
     let t0 = Instant::now();
@@ -68,15 +83,7 @@ async fn wait_speed_above(sim: &ArduRoverLink, v: f64, within: Duration) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn start_up_switches_to_guided_and_arms_with_the_driver_listening() {
-    let port = free_port();
-    let driver = tokio::spawn(async move {
-        MavlinkBase::start(&format!("udpin:127.0.0.1:{port}"), MavlinkConfig::hunter2()).await
-    });
-    sleep(Duration::from_millis(50)).await;
-    let sim = ArduRoverLink::spawn(&format!("udpout:127.0.0.1:{port}"), ArduRover::hunter2())
-        .await
-        .expect("emulator connects");
-    let base = driver.await.expect("task").expect("start-up completes");
+    let (sim, base, _) = started_listening().await;
     assert_eq!(*base.health().borrow(), Health::Ready);
     let vehicle = base.vehicle().expect("vehicle learnt");
     assert_eq!((vehicle.system, vehicle.component), (1, 1));
@@ -264,15 +271,7 @@ fn heartbeat_frame(system: u8, component: u8, invalid_type: bool) -> Vec<u8> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn junk_and_foreign_messages_are_counted_and_change_nothing() {
-    let port = free_port();
-    let driver = tokio::spawn(async move {
-        MavlinkBase::start(&format!("udpin:127.0.0.1:{port}"), MavlinkConfig::hunter2()).await
-    });
-    sleep(Duration::from_millis(50)).await;
-    let sim = ArduRoverLink::spawn(&format!("udpout:127.0.0.1:{port}"), ArduRover::hunter2())
-        .await
-        .expect("emulator connects");
-    let base = driver.await.expect("task").expect("start-up completes");
+    let (sim, base, port) = started_listening().await;
     let junk = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
     let to = format!("127.0.0.1:{port}");
     let (ignored, malformed) = (base.ignored_messages(), base.malformed_messages());
