@@ -54,31 +54,24 @@ def check_frame(db, frame):
     if msg.length != len(data):
         problems.append(f"{where}: DBC length {msg.length}, codec sent {len(data)} bytes")
         return problems
-    problems += compare_raw(msg, data, frame["raw"], where)
-    problems += compare_physical(msg, data, frame["signals"], where)
+    problems += compare(msg, data, frame["raw"], where, scaling=False)
+    problems += compare(msg, data, frame["signals"], where, scaling=True)
     problems += compare_encoding(msg, data, frame["signals"], where)
     return problems
 
 
-def compare_raw(msg, data, ours, where):
-    theirs = msg.decode(data, decode_choices=False, scaling=False)
+def compare(msg, data, ours, where, scaling):
+    """Signals as cantools decodes them (raw integers, or scaled physical values within
+    TOLERANCE) against the codec's."""
+    theirs = msg.decode(data, decode_choices=False, scaling=scaling)
     if set(theirs) != set(ours):
         return [f"{where}: DBC signals {sorted(theirs)}, codec signals {sorted(ours)}"]
+    kind = "" if scaling else "raw "
+    differ = (lambda a, b: abs(a - b) > TOLERANCE) if scaling else (lambda a, b: a != b)
     return [
-        f"{where}: raw {name}: cantools {theirs[name]}, codec {value}"
+        f"{where}: {kind}{name}: cantools {theirs[name]!r}, codec {value!r}"
         for name, value in ours.items()
-        if theirs[name] != value
-    ]
-
-
-def compare_physical(msg, data, ours, where):
-    theirs = msg.decode(data, decode_choices=False, scaling=True)
-    if set(theirs) != set(ours):
-        return [f"{where}: DBC signals {sorted(theirs)}, codec signals {sorted(ours)}"]
-    return [
-        f"{where}: {name}: cantools {theirs[name]!r}, codec {value!r}"
-        for name, value in ours.items()
-        if abs(theirs[name] - value) > TOLERANCE
+        if differ(theirs[name], value)
     ]
 
 
