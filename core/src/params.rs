@@ -164,7 +164,7 @@ pub const TABLE: [ParamSpec; 24] = [
     spec(P::StallTime, "ASE_STALL_TIME", "stall_time", "s", (0.5, 120.0, 5.0), false, Live,
         "standing still this long with a goal active is a failure"),
     spec(P::StallSpeed, "ASE_STALL_SPEED", "stall_speed", "m/s", (0.0, 1.0, 0.05), false, Live,
-        "below this speed the robot may be standing still"),
+        "a mean speed below this while within ASE_STALL_DIST is standing still"),
     spec(P::StallDist, "ASE_STALL_DIST", "stall_dist", "m", (0.0, 2.0, 0.15), false, Live,
         "moving less than this over ASE_STALL_TIME is standing still"),
     spec(P::ClearMin, "ASE_CLEAR_MIN", "clear_min", "m", (0.0, 1.0, 0.05), false, Live,

@@ -10,11 +10,17 @@
 //! The loop stops the robot and drops its goal (so that nothing resumes by itself) when the
 //! latch is set, when perception goes stale, and when the goal is reached. Only a new goal
 //! moves it again; after a kill, an explicit arm as well.
+//!
+//! While driving, every tick goes to [`Recovery`]'s failure detector; on a failure the loop
+//! holds while an ASE epoch is computed, then retries with the new parameters (see
+//! [`crate::recovery`]).
 
 use crate::config::{ControlConfig, PerceptionConfig};
 use crate::events::Severity;
+use crate::recovery::{BoxedAdvisor, Recovery, Verdict};
 use crate::state::{ActiveGoal, HoldReason, Mode, NavKind, NavRequest, Shared, Status};
 use nalgebra::Vector2;
+use serp_core::ase::failure::Sample;
 use serp_core::closed_loop::Sensor;
 use serp_core::kinematics::{Control, Pose};
 use serp_core::mpc::{ConfigError, Mpc, RefPoint, RobotModel, StepInput};
@@ -99,19 +105,23 @@ pub struct ControlLoop<B: Base> {
     stale: bool,
     status: Status,
     timing: Timing,
+    recovery: Recovery,
 }
 
 impl<B: Base> ControlLoop<B> {
-    /// A loop for `robot` with the shared state's current parameters.
+    /// A loop for `robot` with the shared state's current parameters; ASE epochs ask
+    /// `advisor`.
     pub fn new(
         shared: Arc<Shared>,
         base: Arc<B>,
         robot: RobotModel,
         config: ControlConfig,
         perception: PerceptionConfig,
-    ) -> Result<Self, ConfigError> {
+        advisor: BoxedAdvisor,
+    ) -> Result<Self, String> {
         let params = shared.params.get();
-        let mpc = Mpc::new(robot.clone(), params)?;
+        let mpc = Mpc::new(robot.clone(), params).map_err(|e: ConfigError| e.to_string())?;
+        let recovery = Recovery::new(&mpc, advisor)?;
         let nav = shared.nav.subscribe();
         let feedback = base.feedback();
         Ok(ControlLoop {
@@ -136,6 +146,7 @@ impl<B: Base> ControlLoop<B> {
             stale: false,
             status: Status::default(),
             timing: Timing::new(),
+            recovery,
         })
     }
 
@@ -193,7 +204,7 @@ impl<B: Base> ControlLoop<B> {
         self.take_path();
         let feedback = *self.feedback.borrow();
         let pose = self.pose_estimate(now, &feedback);
-        let control = self.decide(now, pose);
+        let control = self.decide(now, pose, feedback.speed);
         if self.was_armed {
             // Refused only when latched meanwhile (the latch already stopped the base) or
             // when the base is not ready (its driver holds a zero setpoint then).
@@ -210,6 +221,11 @@ impl<B: Base> ControlLoop<B> {
         }
         self.params_version = version;
         let params = self.shared.params.get();
+        if let Err(e) = self.recovery.set_params(&params) {
+            self.shared
+                .events
+                .emit(Severity::Warning, format_args!("ASE thresholds: {e}"));
+        }
         match self.mpc.set_params(&params) {
             Ok(()) => self.shared.events.emit(
                 Severity::Notice,
@@ -254,6 +270,7 @@ impl<B: Base> ControlLoop<B> {
             self.goal = goal;
             self.tracker = None;
             self.mpc.reset();
+            self.recovery.restart(&self.shared, self.mpc.params());
             self.shared.active_goal.send_replace(goal);
         }
     }
@@ -313,7 +330,7 @@ impl<B: Base> ControlLoop<B> {
     }
 
     /// The command for this tick: the MPC's while navigating, else a stop.
-    fn decide(&mut self, now: Instant, pose: Option<Pose>) -> Control {
+    fn decide(&mut self, now: Instant, pose: Option<Pose>, speed: f64) -> Control {
         let stop = self.robot.stop_command(self.last_control);
         let Some(pose) = pose.filter(|_| !self.check_stale(now)) else {
             return stop;
@@ -321,13 +338,23 @@ impl<B: Base> ControlLoop<B> {
         let Some((_, goal)) = self.goal else {
             return stop;
         };
-        if (pose.x - goal.x).hypot(pose.y - goal.y) <= self.config.goal_tolerance {
+        let to_goal = (pose.x - goal.x).hypot(pose.y - goal.y);
+        if to_goal <= self.config.goal_tolerance {
+            self.recovery.arrived(&self.shared);
             self.drop_goal();
             self.shared.events.emit(
                 Severity::Info,
                 format_args!("goal reached {:.2} {:.2}", goal.x, goal.y),
             );
             return stop;
+        }
+        match self.recovery.poll(&self.shared) {
+            Verdict::Drive => {}
+            Verdict::Hold => return stop,
+            Verdict::DropGoal => {
+                self.drop_goal();
+                return stop;
+            }
         }
         let Some(tracker) = self.tracker.as_mut() else {
             return stop; // waiting for the navigator's first path
@@ -342,7 +369,38 @@ impl<B: Base> ControlLoop<B> {
             &mut self.reference,
         );
         self.status.remaining = tracker.remaining();
-        self.solve(pose)
+        let control = self.solve(pose);
+        let sample = Sample {
+            time: self.recovery.clock(),
+            pose,
+            speed,
+            command: control,
+            clearance: self.clearance(pose),
+            obstacles: &self.world,
+            goal_distance: Some(to_goal),
+            target_seen: None,
+            loss: None,
+        };
+        match self
+            .recovery
+            .observe(&self.shared, &sample, &mut self.mpc, goal)
+        {
+            Verdict::Drive => control,
+            Verdict::Hold => stop,
+            Verdict::DropGoal => {
+                self.drop_goal();
+                stop
+            }
+        }
+    }
+
+    /// Smallest signed distance from the footprint at `pose` to the perceived points [m].
+    fn clearance(&self, pose: Pose) -> f64 {
+        let footprint = &self.robot.footprint;
+        self.world
+            .iter()
+            .map(|p| footprint.signed_distance(pose, *p))
+            .fold(f64::INFINITY, f64::min)
     }
 
     fn solve(&mut self, pose: Pose) -> Control {

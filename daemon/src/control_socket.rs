@@ -6,8 +6,8 @@
 //!
 //! | request | reply |
 //! |---|---|
-//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}}` |
-//! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}}` |
+//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}}` |
+//! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}, "ase_history":[episodes]}` |
 //! | `{"cmd":"set_params","values":[["MPC_ETA", 1.5], …]}` | `{"ok":true}` — all or nothing |
 //! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true}` |
 //!
@@ -127,11 +127,13 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
             "status": shared.status(),
             "params_version": shared.params.version(),
             "kill_latency_us": shared.kill_latency.summary(),
+            "ase": shared.ase.episodes().last(),
         }),
         Request::Params => json!({
             "robot_id": shared.robot_id,
             "config_hash": shared.config_hash,
             "params": shared.params.get(),
+            "ase_history": shared.ase.episodes(),
         }),
         Request::SetParams { values } => set_params(shared, values),
         Request::Goal { x, y, yaw } => goal(

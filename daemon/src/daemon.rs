@@ -11,6 +11,7 @@ use crate::operator::{self, Identity, Link, LinkConfig};
 use crate::perception_feed;
 use crate::safety::StopReason;
 use crate::state::Shared;
+use serp_core::ase::OfflineAdvisor;
 use serp_core::kinematics::Kinematics;
 use serp_hal::agilex;
 use serp_hal::base::{
@@ -96,8 +97,9 @@ impl Daemon {
             robot,
             config.control,
             config.perception.clone(),
+            Box::new(OfflineAdvisor),
         )
-        .map_err(|e| RunError::Setup(e.to_string()))?;
+        .map_err(RunError::Setup)?;
         let navigator = Navigator::new(
             shared.clone(),
             &config.map,

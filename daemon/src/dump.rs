@@ -39,6 +39,10 @@ pub struct DumpInfo<'a> {
     pub time: SystemTime,
     /// [`config_hash`] of the configuration file the daemon started from.
     pub config_hash: u64,
+    /// The daemon's local replanning episodes
+    /// ([`EpisodeReport`](crate::recovery::EpisodeReport)s as JSON; an empty array when
+    /// dumping from a config file).
+    pub ase_history: &'a serde_json::Value,
 }
 
 /// FNV-1a, 64 bit, of `bytes`: a cheap fingerprint telling whether two dumps came from the
@@ -89,10 +93,11 @@ fn civil_date(days: u64) -> (u64, u64, u64) {
 /// parameter in table order.
 pub fn to_parm(params: &PlannerParams, info: &DumpInfo) -> String {
     let mut text = format!(
-        "# serp planner parameters\n# robot: \"{}\"\n# time: {}\n# config: {}\n",
+        "# serp planner parameters\n# robot: \"{}\"\n# time: {}\n# config: {}\n# ASE: {}\n",
         info.robot_id.escape_debug(),
         rfc3339(info.time),
-        hash_text(info.config_hash)
+        hash_text(info.config_hash),
+        ase_summary(info.ase_history)
     );
     for s in &TABLE {
         text.push_str(&format!(
@@ -108,6 +113,26 @@ pub fn to_parm(params: &PlannerParams, info: &DumpInfo) -> String {
         ));
     }
     text
+}
+
+/// The ASE history in one comment line: how many episodes, and how the last one ended
+/// (the JSON dump has the epochs).
+fn ase_summary(history: &serde_json::Value) -> String {
+    let episodes = history.as_array().map_or(&[][..], Vec::as_slice);
+    let Some(last) = episodes.last() else {
+        return "no local replanning episodes".into();
+    };
+    let end = match &last["end"] {
+        serde_json::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    };
+    let epochs = last["epochs"].as_array().map_or(0, Vec::len);
+    format!(
+        "{} episodes; last: {}, {epochs} epochs, ended {}",
+        episodes.len(),
+        last["failure"].as_str().unwrap_or("?").escape_debug(),
+        end.escape_debug()
+    )
 }
 
 /// How a scope reads in a `.parm` comment.
@@ -126,8 +151,8 @@ struct JsonDump<'a> {
     time: String,
     config_hash: String,
     params: Vec<JsonParam>,
-    /// ASE's record of its adaptations; filled by ASE once it runs, empty until then.
-    ase_history: [serde_json::Value; 0],
+    /// ASE's record of its adaptations (episodes with their epochs).
+    ase_history: &'a serde_json::Value,
 }
 
 /// One row of [`JsonDump::params`]: the table row with the value in force.
@@ -164,7 +189,7 @@ pub fn to_json(params: &PlannerParams, info: &DumpInfo) -> String {
                 description: s.description,
             })
             .collect(),
-        ase_history: [],
+        ase_history: info.ase_history,
     };
     let mut text = serde_json::to_string_pretty(&dump)
         .expect("string-keyed structs of numbers and strings always serialise");
@@ -513,8 +538,11 @@ mod tests {
             robot_id: "scout-7",
             time: UNIX_EPOCH + Duration::from_secs(1_796_000_000),
             config_hash: config_hash(b"[mpc]\n"),
+            ase_history: &NO_HISTORY,
         }
     }
+
+    static NO_HISTORY: serde_json::Value = serde_json::Value::Array(Vec::new());
 
     /// Parameters far from the defaults, with values that need all 17 digits.
     fn unusual() -> PlannerParams {

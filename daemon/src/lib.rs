@@ -16,5 +16,6 @@ pub mod navigator;
 pub mod operator;
 pub mod param_protocol;
 pub mod perception_feed;
+pub mod recovery;
 pub mod safety;
 pub mod state;

@@ -205,11 +205,12 @@ fn params(action: ParamsAction) -> ExitCode {
                 return ExitCode::from(2);
             };
             client(&config, |path| async move {
-                let (params, robot_id, hash) = current_params(&path, &cfg).await?;
+                let (params, robot_id, hash, history) = current_params(&path, &cfg).await?;
                 let info = DumpInfo {
                     robot_id: &robot_id,
                     time: SystemTime::now(),
                     config_hash: hash,
+                    ase_history: &history,
                 };
                 let text = match format {
                     DumpFormat::Parm => dump::to_parm(&params, &info),
@@ -237,20 +238,23 @@ fn params(action: ParamsAction) -> ExitCode {
     }
 }
 
-/// The parameters in force: the running daemon's, else the config's (said on stderr).
+/// The parameters in force and the ASE history: the running daemon's, else the config's
+/// (said on stderr) with no history.
 async fn current_params(
     path: &Path,
     config: &Config,
-) -> Result<(PlannerParams, String, u64), Box<dyn std::error::Error>> {
+) -> Result<(PlannerParams, String, u64, serde_json::Value), Box<dyn std::error::Error>> {
     match control_socket::request(path, &Request::Params).await {
-        Ok(reply) => {
-            let params = serde_json::from_value(reply["params"].clone())?;
+        Ok(mut reply) => {
+            let params = serde_json::from_value(reply["params"].take())?;
             let hash = reply["config_hash"].as_u64().unwrap_or(0);
-            Ok((params, config.robot_id.clone(), hash))
+            let history = reply["ase_history"].take();
+            Ok((params, config.robot_id.clone(), hash, history))
         }
         Err(ClientError::NotRunning(_, e)) => {
             eprintln!("serpd: no daemon running ({e}); dumping the config's values");
-            Ok((config.mpc, config.robot_id.clone(), config.hash()))
+            let none = serde_json::Value::Array(Vec::new());
+            Ok((config.mpc, config.robot_id.clone(), config.hash(), none))
         }
         Err(e) => Err(e.into()),
     }

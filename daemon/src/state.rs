@@ -3,6 +3,7 @@
 
 use crate::events::Events;
 use crate::perception_feed::Feed;
+use crate::recovery::AseLog;
 use crate::safety::Safety;
 use serde::Serialize;
 use serp_core::kinematics::Pose;
@@ -277,6 +278,8 @@ pub struct Shared {
     pub path: PathMailbox,
     /// Operator-visible events.
     pub events: Events,
+    /// Local replanning episodes (ASE).
+    pub ase: AseLog,
 }
 
 impl Shared {
@@ -305,6 +308,7 @@ impl Shared {
             feed: Feed::default(),
             path: PathMailbox::default(),
             events,
+            ase: AseLog::default(),
         }
     }
 

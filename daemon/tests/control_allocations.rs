@@ -11,6 +11,7 @@ mod recording_base;
 use counting_alloc::counted;
 use nalgebra::Vector2;
 use recording_base::RecordingBase;
+use serp_core::ase::OfflineAdvisor;
 use serp_core::kinematics::Pose;
 use serp_core::params::PlannerParams;
 use serp_core::reference::PathTracker;
@@ -58,6 +59,7 @@ async fn a_control_tick_allocates_only_clarabels_one_per_solve() {
         vehicle.robot_model().unwrap(),
         ControlConfig::default(),
         perception,
+        Box::new(OfflineAdvisor),
     )
     .unwrap();
     let goal = Goal {

@@ -5,13 +5,20 @@
 //! - **clearance**: clearance below `clear_min` (a near collision);
 //! - **target missing**: the caller reports, after arrival, that the target object is not
 //!   where the plan expected it;
-//! - **stationary**: with a goal active, the speed stays below `stall_speed` and the robot
-//!   stays within `stall_dist` of where it was for `stall_time`;
+//! - **stationary**: with a goal active, the robot stays within `stall_dist` of where it
+//!   was for `stall_time` and its mean (signed) speed over that time is below `stall_speed`
+//!   — a robot dithering back and forth in front of a gap gets nowhere even though its
+//!   speed is never zero for long;
 //! - **goal timeout**: a local goal is not reached within `goal_time`.
+//!
+//! An attempt that begins too close to an obstacle (a retry from where the last one stopped
+//! in contact) is given the chance to get clear: until its clearance first reaches
+//! `clear_min`, the clearance tests fire only if it gets worse than at the start by more
+//! than `clear_min`. The stall and timeout tests judge whether it gets out.
 //!
 //! When several fire at one tick the first of that list is reported. The history of recent
 //! ticks is a ring buffer sized at construction, and the stall test needs only the tick
-//! where the robot last moved, so [`FailureDetector::observe`] allocates nothing; the
+//! where the robot last moved and a running speed sum, so [`FailureDetector::observe`] allocates nothing; the
 //! [`FailureContext`] is built (and allocates) only when a failure fires.
 
 use super::Tunables;
@@ -222,8 +229,15 @@ pub struct FailureDetector {
     len: usize,
     /// When the current goal became active.
     goal_since: Option<f64>,
-    /// The tick at which the robot last moved (speed or displacement above threshold).
+    /// The tick at which the robot last moved (left the `stall_dist` disc around the
+    /// previous such tick).
     moved: Option<Tick>,
+    /// Sum and count of the speeds since `moved` [m/s].
+    speed_sum: (f64, u32),
+    /// Clearance at the attempt's first sample [m]; `None` before it.
+    entry_clearance: Option<f64>,
+    /// Whether the clearance has reached `clear_min` during this attempt.
+    got_clear: bool,
     failure: Option<Failure>,
 }
 
@@ -243,6 +257,9 @@ impl FailureDetector {
             len: 0,
             goal_since: None,
             moved: None,
+            speed_sum: (0.0, 0),
+            entry_clearance: None,
+            got_clear: false,
             failure: None,
         })
     }
@@ -267,6 +284,9 @@ impl FailureDetector {
         self.len = 0;
         self.goal_since = None;
         self.moved = None;
+        self.speed_sum = (0.0, 0);
+        self.entry_clearance = None;
+        self.got_clear = false;
         self.failure = None;
     }
 
@@ -291,6 +311,8 @@ impl FailureDetector {
         self.push(tick);
         self.track_goal(sample);
         self.track_motion(tick, sample.goal_distance.is_some());
+        self.entry_clearance.get_or_insert(sample.clearance);
+        self.got_clear |= sample.clearance >= self.thresholds.clear_min;
         let Some(kind) = self.test(sample) else {
             return Ok(None);
         };
@@ -347,17 +369,26 @@ impl FailureDetector {
         };
     }
 
-    /// Restarts the stall clock whenever the robot is fast enough, has left the spot where it
-    /// last moved, or has no goal (standing still is then no failure).
+    /// Restarts the stall clock and the speed sum whenever the robot has left the spot
+    /// where it last moved, or has no goal (standing still is then no failure).
     fn track_motion(&mut self, tick: Tick, goal_active: bool) {
         let t = &self.thresholds;
         let moving = |from: &Tick| {
             let d = (tick.pose.x - from.pose.x).hypot(tick.pose.y - from.pose.y);
-            tick.speed.abs() >= t.stall_speed || d >= t.stall_dist
+            d >= t.stall_dist
         };
         if !goal_active || self.moved.as_ref().is_none_or(moving) {
             self.moved = Some(tick);
+            self.speed_sum = (0.0, 0);
         }
+        self.speed_sum.0 += tick.speed;
+        self.speed_sum.1 += 1;
+    }
+
+    /// Mean signed speed since the robot last moved [m/s].
+    fn mean_speed(&self) -> f64 {
+        let (sum, n) = self.speed_sum;
+        if n == 0 { 0.0 } else { sum / f64::from(n) }
     }
 
     fn still_for(&self, now: f64) -> f64 {
@@ -371,13 +402,20 @@ impl FailureDetector {
     fn test(&self, s: &Sample) -> Option<FailureKind> {
         let t = &self.thresholds;
         let goal = s.goal_distance.is_some();
-        if s.clearance <= 0.0 {
+        let worse = self
+            .entry_clearance
+            .is_some_and(|entry| s.clearance < entry - t.clear_min);
+        let judged = self.got_clear || worse;
+        if judged && s.clearance <= 0.0 {
             Some(FailureKind::Collision)
-        } else if s.clearance < t.clear_min {
+        } else if judged && s.clearance < t.clear_min {
             Some(FailureKind::Clearance)
         } else if s.target_seen == Some(false) {
             Some(FailureKind::TargetMissing)
-        } else if goal && self.still_for(s.time) >= t.stall_time {
+        } else if goal
+            && self.still_for(s.time) >= t.stall_time
+            && self.mean_speed().abs() < t.stall_speed
+        {
             Some(FailureKind::Stationary)
         } else if goal && self.goal_elapsed(s.time) > t.goal_time {
             Some(FailureKind::GoalTimeout)
@@ -520,6 +558,51 @@ mod tests {
     }
 
     #[test]
+    fn an_attempt_starting_in_contact_may_get_clear_but_not_deeper() {
+        let mut d = detector();
+        // Starts 2 cm from a box, backs off to 0.3 m: no failure.
+        let away = (0..20).map(|i| Sample {
+            clearance: 0.02 + i as f64 * 0.015,
+            ..sample(i, -(i as f64) * 0.015, -0.75)
+        });
+        assert_eq!(run(&mut d, away), None);
+        // Starting at 2 cm and pushing in: a collision once 5 cm deeper.
+        d.begin(Tunables::default());
+        let deeper = (0..20).map(|i| Sample {
+            clearance: 0.02 - i as f64 * 0.01,
+            ..sample(i, i as f64 * 0.01, 0.5)
+        });
+        assert_eq!(run(&mut d, deeper), Some(FailureKind::Collision));
+        assert!(d.failure().unwrap().context.clearance < -0.03);
+        // Once clear, closing in again is judged as usual.
+        d.begin(Tunables::default());
+        let back = (0..40).map(|i| Sample {
+            clearance: if i < 20 {
+                0.3
+            } else {
+                0.3 - (i - 20) as f64 * 0.02
+            },
+            ..sample(i, i as f64 * 0.02, 1.0)
+        });
+        assert_eq!(run(&mut d, back), Some(FailureKind::Clearance));
+    }
+
+    #[test]
+    fn dithering_back_and_forth_in_place_is_stationary() {
+        let mut d = detector();
+        let drive = (0..20).map(|i| sample(i, i as f64 * 0.1, 1.0));
+        // ±0.1 m/s, never slower than 0.05 m/s for long, 2 cm either way of x = 2.
+        let dither = (20..200).map(|i| {
+            let phase = (i - 20) as f64 * 0.5;
+            sample(i, 2.0 + 0.02 * phase.sin(), 0.1 * phase.cos())
+        });
+        assert_eq!(
+            run(&mut d, drive.chain(dither)),
+            Some(FailureKind::Stationary)
+        );
+    }
+
+    #[test]
     fn a_fast_wobble_and_slow_progress_are_not_stationary() {
         let mut d = detector();
         let wobble = (0..100).map(|i| sample(i, 0.05 * (i % 2) as f64, 0.5));
@@ -571,9 +654,12 @@ mod tests {
             d.begin(Tunables::default());
             let close = Sample {
                 clearance,
-                ..sample(0, 0.0, 1.0)
+                ..sample(1, 0.1, 1.0)
             };
-            assert_eq!(run(&mut d, [close].into_iter()), Some(kind));
+            assert_eq!(
+                run(&mut d, [sample(0, 0.0, 1.0), close].into_iter()),
+                Some(kind)
+            );
         }
     }
 
@@ -582,10 +668,11 @@ mod tests {
         let mut d = detector();
         let hit = Sample {
             clearance: -0.1,
-            ..sample(0, 0.0, 1.0)
+            ..sample(1, 0.1, 1.0)
         };
+        assert!(d.observe(&sample(0, 0.0, 1.0)).unwrap().is_none());
         assert!(d.observe(&hit).unwrap().is_some());
-        assert!(d.observe(&sample(1, 0.1, 1.0)).unwrap().is_none());
+        assert!(d.observe(&sample(2, 0.2, 1.0)).unwrap().is_none());
         assert_eq!(d.failure().unwrap().kind, FailureKind::Collision);
         d.begin(Tunables::default());
         assert!(d.failure().is_none());

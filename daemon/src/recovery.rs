@@ -1,0 +1,497 @@
+//! Local replanning on the robot: the paper's Algorithm 1, local part, driven by the
+//! control loop.
+//!
+//! ```text
+//! driving ──failure──► stop, L and ∂L/∂P at the failing tick ──► epoch on the ASE thread
+//!    ▲                      (control thread, ≈ ms)                (AD step, or IL: advisor)
+//!    │                                                                    │
+//!    └──── retry from here with P⁽ᵏ⁺¹⁾ (PARAM shows it) ◄── new P, weights ┘
+//! goal reached → verified (keep P) · another failure → next epoch · Y epochs → exhausted: hold
+//! ```
+//!
+//! The control loop feeds every driving tick to a [`FailureDetector`]. When it fires, the tick
+//! commands a stop and the loss and its exact gradient are evaluated on the MPC's failing tick
+//! (one more QP solve and the KKT sensitivity, on the control thread). The epoch itself —
+//! an AD step, or at `k ∈ X` the advisor, which may be an LLM taking seconds — runs on a
+//! thread of its own, so the loop keeps ticking (and holding) meanwhile. The new P goes into
+//! the [`ParamStore`](crate::state::ParamStore) like an operator's PARAM_SET, so the MAVLink
+//! parameter list and dumps show it, and the robot retries *from where it stopped*: the
+//! retry is verified when the goal is reached with no failure.
+//!
+//! Each episode starts from the loss weights (1, 1, 1, 1) and the parameters in force. An
+//! exhausted episode restores P⁽⁰⁾ and drops the goal (the robot holds; global replanning
+//! takes over there once it exists). A kill, a hold or a new goal abandons an episode; the
+//! parameters stay as they are (visible in PARAM), nothing moves until the operator asks.
+//!
+//! Every failure and epoch is reported as a STATUSTEXT and recorded in the [`AseLog`], which
+//! the control socket serves and field dumps carry (`ase_history`).
+
+use crate::events::Severity;
+use crate::state::{Goal, Shared, lock};
+use serde::Serialize;
+use serp_core::ase::failure::Sample;
+use serp_core::ase::{
+    Advisor, AdvisorContext, AdvisorError, Ase, AseError, AseSettings, Epoch, EpochInput,
+    EpochRecord, Failure, FailureDetector, FailureThresholds, Outcome, Status, Tunables,
+};
+use serp_core::kinematics::Pose;
+use serp_core::mpc::Mpc;
+use serp_core::params::{ParamError, PlannerParams};
+use serp_core::sensitivity::{LossGradient, LossWeights, Sensitivity};
+use std::cell::Cell;
+use std::collections::VecDeque;
+use std::sync::mpsc;
+use std::time::{Duration, Instant, SystemTime};
+
+/// Episodes the [`AseLog`] keeps (oldest dropped first).
+pub const EPISODES_KEPT: usize = 16;
+
+/// Ticks of history a failure's context carries (5 s at 50 Hz).
+const HISTORY_TICKS: usize = 250;
+
+/// How an episode ended.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpisodeEnd {
+    /// Still running.
+    Running,
+    /// A retry reached the goal: its P was kept.
+    Verified,
+    /// Y epochs failed: P⁽⁰⁾ was restored and the goal dropped.
+    Exhausted,
+    /// A kill, a hold or a new goal ended it.
+    Abandoned,
+    /// ASE could not go on (no gradient, parameters refused); the goal was dropped.
+    Error(String),
+}
+
+/// One epoch as the daemon ran it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpochReport {
+    /// Core's record (k, kind, failure, loss, gradient, P, weights, outcome, reason).
+    #[serde(flatten)]
+    pub record: EpochRecord,
+    /// Compute spent on the epoch: the loss and gradient evaluation plus the step, without
+    /// the advisor's own time [ms].
+    pub compute_ms: f64,
+    /// Time spent waiting for the advisor [ms] (0 for AD epochs).
+    pub advisor_ms: f64,
+}
+
+/// One local replanning episode.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpisodeReport {
+    /// When the first failure fired (RFC 3339 UTC).
+    pub started: String,
+    /// The goal being driven to.
+    pub goal: Goal,
+    /// The failure that started it, in words.
+    pub failure: String,
+    /// P⁽⁰⁾.
+    pub initial: Tunables,
+    /// The epochs, oldest first.
+    pub epochs: Vec<EpochReport>,
+    /// How it ended.
+    pub end: EpisodeEnd,
+}
+
+/// The record of local replanning: the episodes (the last [`EPISODES_KEPT`]).
+#[derive(Debug, Default)]
+pub struct AseLog {
+    episodes: std::sync::Mutex<VecDeque<EpisodeReport>>,
+}
+
+impl AseLog {
+    /// The episodes, oldest first.
+    pub fn episodes(&self) -> Vec<EpisodeReport> {
+        lock(&self.episodes).iter().cloned().collect()
+    }
+
+    fn begin(&self, report: EpisodeReport) {
+        let mut episodes = lock(&self.episodes);
+        if episodes.len() == EPISODES_KEPT {
+            episodes.pop_front();
+        }
+        episodes.push_back(report);
+    }
+
+    /// Applies `f` to the running (last) episode.
+    fn update(&self, f: impl FnOnce(&mut EpisodeReport)) {
+        if let Some(last) = lock(&self.episodes).back_mut() {
+            f(last);
+        }
+    }
+}
+
+/// An advisor made shareable across the ASE thread boundary.
+pub type BoxedAdvisor = Box<dyn Advisor + Send>;
+
+/// An epoch to compute.
+struct Job {
+    ase: Ase,
+    failure: Failure,
+    evaluation: LossGradient,
+}
+
+/// A computed epoch.
+struct Done {
+    ase: Ase,
+    epoch: Result<Epoch, AseError>,
+    step: Duration,
+    advisor: Duration,
+}
+
+/// The ASE thread: runs [`Ase::next`] (and so the advisor) off the control thread.
+struct Worker {
+    jobs: mpsc::Sender<Job>,
+    done: mpsc::Receiver<Done>,
+}
+
+impl Worker {
+    fn spawn(advisor: BoxedAdvisor) -> std::io::Result<Worker> {
+        let (jobs, inbox) = mpsc::channel::<Job>();
+        let (outbox, done) = mpsc::channel();
+        std::thread::Builder::new()
+            .name("serpd-ase".into())
+            .spawn(move || {
+                for job in inbox {
+                    if outbox.send(run_epoch(job, &*advisor)).is_err() {
+                        return;
+                    }
+                }
+            })?;
+        Ok(Worker { jobs, done })
+    }
+}
+
+/// One epoch, timing the advisor apart from the rest.
+fn run_epoch(mut job: Job, advisor: &dyn Advisor) -> Done {
+    let timed = Timed {
+        inner: advisor,
+        spent: Cell::new(Duration::ZERO),
+    };
+    let began = Instant::now();
+    let input = EpochInput {
+        failure: &job.failure,
+        evaluation: job.evaluation,
+    };
+    let epoch = job.ase.next(&input, &timed);
+    let advisor = timed.spent.get();
+    Done {
+        ase: job.ase,
+        epoch,
+        step: began.elapsed().saturating_sub(advisor),
+        advisor,
+    }
+}
+
+/// An advisor that adds up the time spent in it.
+struct Timed<'a> {
+    inner: &'a dyn Advisor,
+    spent: Cell<Duration>,
+}
+
+impl Advisor for Timed<'_> {
+    fn advise(&self, ctx: &AdvisorContext) -> Result<serp_core::ase::Advice, AdvisorError> {
+        let began = Instant::now();
+        let advice = self.inner.advise(ctx);
+        self.spent.set(self.spent.get() + began.elapsed());
+        advice
+    }
+}
+
+/// What the control loop must do this tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// Drive on.
+    Drive,
+    /// Stand still: an epoch is being computed (or has just failed).
+    Hold,
+    /// Give the goal up (ASE exhausted or could not go on); the robot holds.
+    DropGoal,
+}
+
+/// An episode in progress.
+struct Episode {
+    /// The loop, `None` while the ASE thread has it.
+    ase: Option<Ase>,
+    /// Evaluation time of the pending epoch.
+    evaluate: Duration,
+    p0: PlannerParams,
+}
+
+/// The daemon's local replanning: failure detection, epochs, retries.
+pub struct Recovery {
+    detector: FailureDetector,
+    sensitivity: Sensitivity,
+    worker: Worker,
+    episode: Option<Episode>,
+    origin: Instant,
+}
+
+impl Recovery {
+    /// Recovery for `mpc`'s problem size with `params`' thresholds; epochs ask `advisor`.
+    pub fn new(mpc: &Mpc, advisor: BoxedAdvisor) -> Result<Self, String> {
+        let thresholds = FailureThresholds::from(&mpc.params().ase);
+        let detector = FailureDetector::new(thresholds, HISTORY_TICKS)
+            .map_err(|e| format!("ASE thresholds: {e}"))?;
+        let worker = Worker::spawn(advisor).map_err(|e| format!("ASE thread: {e}"))?;
+        Ok(Recovery {
+            detector,
+            sensitivity: Sensitivity::new(mpc),
+            worker,
+            episode: None,
+            origin: Instant::now(),
+        })
+    }
+
+    /// Seconds since start, the detector's clock.
+    pub fn clock(&self) -> f64 {
+        self.origin.elapsed().as_secs_f64()
+    }
+
+    /// Whether an episode is running.
+    pub fn active(&self) -> bool {
+        self.episode.is_some()
+    }
+
+    /// Takes new thresholds from changed parameters.
+    pub fn set_params(&mut self, params: &PlannerParams) -> Result<(), String> {
+        self.detector
+            .set_thresholds(FailureThresholds::from(&params.ase))
+            .map_err(|e| e.to_string())
+    }
+
+    /// A new goal began, or the goal was dropped (kill, hold, new goal): an episode in
+    /// progress is abandoned and the detector starts over.
+    pub fn restart(&mut self, shared: &Shared, params: &PlannerParams) {
+        if self.episode.take().is_some() {
+            shared.ase.update(|e| e.end = EpisodeEnd::Abandoned);
+            shared.events.emit(
+                Severity::Notice,
+                format_args!("ASE abandoned: goal changed"),
+            );
+        }
+        self.detector.begin(Tunables::of(params));
+    }
+
+    /// Collects a finished epoch; [`Verdict::Hold`] while one is being computed.
+    pub fn poll(&mut self, shared: &Shared) -> Verdict {
+        let Some(episode) = self.episode.as_mut() else {
+            return Verdict::Drive;
+        };
+        if episode.ase.is_some() {
+            return Verdict::Drive;
+        }
+        let Ok(done) = self.worker.done.try_recv() else {
+            return Verdict::Hold;
+        };
+        let evaluate = episode.evaluate;
+        episode.ase = Some(done.ase);
+        match done.epoch {
+            Ok(epoch) => self.retry(shared, epoch, evaluate + done.step, done.advisor),
+            Err(e) => self.fail(shared, format!("epoch refused: {e}")),
+        }
+    }
+
+    /// Feeds one driving tick; on a failure starts an epoch and says to hold.
+    pub fn observe(
+        &mut self,
+        shared: &Shared,
+        sample: &Sample,
+        mpc: &mut Mpc,
+        goal: Goal,
+    ) -> Verdict {
+        let failure = match self.detector.observe(sample) {
+            Ok(Some(f)) => f.clone(),
+            Ok(None) => return Verdict::Drive,
+            Err(e) => {
+                shared
+                    .events
+                    .emit(Severity::Warning, format_args!("ASE sample refused: {e}"));
+                return Verdict::Drive;
+            }
+        };
+        shared.events.emit(
+            Severity::Warning,
+            format_args!("failure: {}", failure.summary()),
+        );
+        self.start_epoch(shared, failure, mpc, goal)
+    }
+
+    /// The goal was reached: a running episode is verified.
+    pub fn arrived(&mut self, shared: &Shared) {
+        let Some(mut episode) = self.episode.take() else {
+            return;
+        };
+        let Some(ase) = episode.ase.as_mut() else {
+            return; // cannot happen: the loop holds while an epoch is out
+        };
+        if let Ok(Status::Verified(p)) = ase.record(Outcome::Verified) {
+            let k = ase.history().len();
+            sync_history(shared, ase, EpisodeEnd::Verified);
+            shared.events.emit(
+                Severity::Info,
+                format_args!("ASE verified after {k} epochs: eta {:.2}", p.eta),
+            );
+        }
+    }
+
+    fn start_epoch(
+        &mut self,
+        shared: &Shared,
+        failure: Failure,
+        mpc: &mut Mpc,
+        goal: Goal,
+    ) -> Verdict {
+        let mut episode = match self.episode.take() {
+            Some(mut episode) => match self.record_failure(shared, &mut episode, &failure) {
+                Some(()) => episode,
+                None => return self.exhausted(shared, episode),
+            },
+            None => match self.open(shared, &failure, mpc, goal) {
+                Ok(episode) => episode,
+                Err(e) => return self.fail(shared, e),
+            },
+        };
+        let began = Instant::now();
+        let Some(ase) = episode.ase.take() else {
+            return Verdict::Hold;
+        };
+        let goal_pose = Pose::new(
+            goal.x,
+            goal.y,
+            goal.yaw.unwrap_or(failure.context.tick.pose.theta),
+        );
+        let evaluation = match ase.evaluate(mpc, &mut self.sensitivity, goal_pose) {
+            Ok(ev) => ev,
+            Err(e) => return self.fail(shared, format!("no gradient: {e}")),
+        };
+        episode.evaluate = began.elapsed();
+        let job = Job {
+            ase,
+            failure,
+            evaluation,
+        };
+        if self.worker.jobs.send(job).is_err() {
+            return self.fail(shared, "ASE thread gone".into());
+        }
+        self.episode = Some(episode);
+        Verdict::Hold
+    }
+
+    /// A new episode starting from the parameters in force.
+    fn open(
+        &self,
+        shared: &Shared,
+        failure: &Failure,
+        mpc: &Mpc,
+        goal: Goal,
+    ) -> Result<Episode, String> {
+        let p0 = *mpc.params();
+        let settings = AseSettings::from(&p0.ase);
+        let ase = Ase::new(Tunables::of(&p0), LossWeights::default(), settings)
+            .map_err(|e| format!("cannot start: {e}"))?;
+        shared.ase.begin(EpisodeReport {
+            started: crate::dump::rfc3339(SystemTime::now()),
+            goal,
+            failure: failure.summary(),
+            initial: Tunables::of(&p0),
+            epochs: Vec::new(),
+            end: EpisodeEnd::Running,
+        });
+        Ok(Episode {
+            ase: Some(ase),
+            evaluate: Duration::ZERO,
+            p0,
+        })
+    }
+
+    /// Records the failed retry; `None` when that exhausted the episode.
+    fn record_failure(
+        &self,
+        shared: &Shared,
+        episode: &mut Episode,
+        failure: &Failure,
+    ) -> Option<()> {
+        let ase = episode.ase.as_mut()?;
+        let status = ase.record(Outcome::Failed(failure.kind)).ok()?;
+        sync_history(shared, ase, EpisodeEnd::Running);
+        (status == Status::Failed).then_some(())
+    }
+
+    fn exhausted(&mut self, shared: &Shared, episode: Episode) -> Verdict {
+        shared.ase.update(|e| e.end = EpisodeEnd::Exhausted);
+        let restored = shared.params.update(|p| restore(p, &episode.p0));
+        shared.events.emit(
+            Severity::Critical,
+            format_args!("ASE exhausted: P0 back, holding"),
+        );
+        if let Err(e) = restored {
+            shared
+                .events
+                .emit(Severity::Warning, format_args!("P0 not restored: {e}"));
+        }
+        Verdict::DropGoal
+    }
+
+    fn fail(&mut self, shared: &Shared, why: String) -> Verdict {
+        self.episode = None;
+        shared
+            .events
+            .emit(Severity::Critical, format_args!("ASE stopped: {why}"));
+        shared.ase.update(|e| e.end = EpisodeEnd::Error(why));
+        Verdict::DropGoal
+    }
+
+    /// Applies the epoch's P and retries.
+    fn retry(
+        &mut self,
+        shared: &Shared,
+        epoch: Epoch,
+        compute: Duration,
+        advisor: Duration,
+    ) -> Verdict {
+        let applied = shared.params.update(|p| {
+            *p = epoch.params.apply(p)?;
+            Ok(())
+        });
+        if let Err(e) = applied {
+            return self.fail(shared, format!("P refused: {e}"));
+        }
+        let Some(ase) = self.episode.as_ref().and_then(|e| e.ase.as_ref()) else {
+            return Verdict::Hold;
+        };
+        let record = ase.history().last().cloned();
+        if let Some(record) = record {
+            shared
+                .events
+                .emit(Severity::Notice, format_args!("{}", record.status_text()));
+            shared.ase.update(|e| {
+                e.epochs.push(EpochReport {
+                    record,
+                    compute_ms: compute.as_secs_f64() * 1e3,
+                    advisor_ms: advisor.as_secs_f64() * 1e3,
+                })
+            });
+        }
+        self.detector.begin(epoch.params);
+        Verdict::Drive
+    }
+}
+
+/// Copies the outcomes core recorded into the log and sets how the episode stands.
+fn sync_history(shared: &Shared, ase: &Ase, end: EpisodeEnd) {
+    shared.ase.update(|e| {
+        for (report, record) in e.epochs.iter_mut().zip(ase.history()) {
+            report.record.outcome = record.outcome;
+        }
+        e.end = end;
+    });
+}
+
+/// `p` with the evolved values of `p0`.
+fn restore(p: &mut PlannerParams, p0: &PlannerParams) -> Result<(), ParamError> {
+    *p = Tunables::of(p0).apply(p)?;
+    Ok(())
+}
