@@ -1,0 +1,271 @@
+//! LlmAdvisor against the loopback server: good replies are used, wild ones clipped, bad ones
+//! and failed calls fall back to the offline rules.
+
+mod common;
+
+use common::{Situation, footprint};
+use serde_json::{Value, json};
+use serp_advisor::prompt::SCHEMA_NAME;
+use serp_advisor::{LlmAdvisor, LlmAdvisorSettings, MapView};
+use serp_core::ase::{Advice, Advisor, OfflineAdvisor, Tunables, WEIGHT_BOUNDS};
+use serp_llm::loopback::{LoopbackServer, ScriptedResponse, refusal};
+use serp_llm::{OpenAiClient, OpenAiSettings, ResponseFormat, Usage};
+use std::time::Duration;
+
+/// A client of `server` with fast retries; `tweak` adjusts the settings.
+pub fn client(server: &LoopbackServer, tweak: impl FnOnce(&mut OpenAiSettings)) -> OpenAiClient {
+    let mut s = OpenAiSettings {
+        base_url: server.base_url(),
+        model: "qwen-vl-test".to_string(),
+        request_timeout: 2.0,
+        max_retries: 1,
+        backoff_base: 0.01,
+        ..OpenAiSettings::default()
+    };
+    tweak(&mut s);
+    OpenAiClient::with_api_key(&s, None).expect("client")
+}
+
+/// A reply with these numbers.
+fn reply(v: [f64; 7], reason: &str) -> String {
+    json!({
+        "q_s": v[0], "p_v": v[1], "eta": v[2],
+        "alpha": v[3], "beta": v[4], "gamma": v[5], "omega": v[6],
+        "reason": reason,
+    })
+    .to_string()
+}
+
+/// Advice for the wedged situation from a server playing `script`, and the server.
+fn advise(
+    script: Vec<ScriptedResponse>,
+    settings: LlmAdvisorSettings,
+    tweak: impl FnOnce(&mut OpenAiSettings),
+) -> (Advice, LlmAdvisor<OpenAiClient>, LoopbackServer) {
+    let server = LoopbackServer::start(script).unwrap();
+    let advisor = LlmAdvisor::new(client(&server, tweak), settings);
+    let situation = Situation::wedged();
+    let advice = advisor.advise(&situation.context()).unwrap();
+    (advice, advisor, server)
+}
+
+#[test]
+fn a_good_reply_is_used_as_given() {
+    let reason = "wedged at the gap: loosen tracking, reward clearance";
+    let content = reply([0.7, 0.8, 14.0, 0.8, 0.9, 1.4, 1.0], reason);
+    let (advice, advisor, server) = advise(
+        vec![ScriptedResponse::completion(&content)],
+        LlmAdvisorSettings::default(),
+        |_| {},
+    );
+    let p = common::params();
+    let expected = Tunables {
+        q_s: 0.7,
+        p_v: 0.8,
+        eta: 14.0,
+        ..p
+    };
+    assert_eq!(advice.params, expected, "d_max, d_min kept");
+    let w = advice.weights;
+    assert_eq!([w.alpha, w.beta, w.gamma, w.omega], [0.8, 0.9, 1.4, 1.0]);
+    assert_eq!(advice.reason, reason);
+    let call = advisor.last_call().unwrap();
+    let usage = Usage {
+        prompt_tokens: 120,
+        completion_tokens: 40,
+    };
+    assert_eq!(
+        (call.usage, call.format),
+        (usage, Some(ResponseFormat::JsonSchema))
+    );
+    assert_eq!((call.fallback, call.image_bytes), (None, 0));
+    let body = &server.requests()[0].body;
+    let rf = &body["response_format"];
+    assert_eq!(rf["type"], "json_schema");
+    assert_eq!(rf["json_schema"]["name"], SCHEMA_NAME);
+    let required = rf["json_schema"]["schema"]["required"].as_array().unwrap();
+    for field in [
+        "q_s", "p_v", "eta", "alpha", "beta", "gamma", "omega", "reason",
+    ] {
+        assert!(required.contains(&json!(field)), "{field}");
+    }
+    let user = body["messages"][1]["content"].as_str().expect("text only");
+    for needle in [
+        "Epoch k=5",
+        "stationary",
+        "clearance 0.35 m",
+        "(4.9, 1.45)",
+        "Current P: q_s=1 p_v=1 eta=10 (d_max=1 d_min=0.1)",
+        "dL/deta=-0.5",
+        "k=3 gradient after stationary",
+        "loss 42.8; failed (stationary)",
+        "factor 2 of its current value",
+    ] {
+        assert!(user.contains(needle), "{needle} not in\n{user}");
+    }
+    let system = body["messages"][0]["content"].as_str().unwrap();
+    assert!(system.contains("eta [1/m]") && !system.contains("attached image"));
+}
+
+#[test]
+fn values_beyond_the_bounds_and_the_step_cap_are_clipped() {
+    let content = reply([500.0, -3.0, 1000.0, 50.0, 0.0, 1.0, 1.0], "go wild");
+    let (advice, ..) = advise(
+        vec![ScriptedResponse::completion(&content)],
+        LlmAdvisorSettings::default(),
+        |_| {},
+    );
+    let p = advice.params.to_array();
+    let before = common::params().to_array();
+    for (i, id) in Tunables::IDS.iter().enumerate() {
+        let s = id.spec();
+        assert!(
+            s.min <= p[i] && p[i] <= s.max,
+            "{} = {} outside the table",
+            s.name,
+            p[i]
+        );
+        assert!(
+            p[i] <= 2.0 * before[i] && p[i] >= before[i] / 2.0,
+            "{} = {}",
+            s.name,
+            p[i]
+        );
+    }
+    assert_eq!((p[0], p[1], p[2]), (2.0, 0.5, 20.0));
+    let w = advice.weights;
+    assert_eq!([w.alpha, w.beta, w.gamma, w.omega], [2.0, 0.5, 1.0, 1.0]);
+    assert!(w.beta >= WEIGHT_BOUNDS.0);
+    assert!(advice.reason.starts_with("go wild"), "{}", advice.reason);
+    assert!(
+        advice
+            .reason
+            .contains("MPC_ETA 1000.0000 -> 100.0000 (Bounds)"),
+        "{}",
+        advice.reason
+    );
+    assert!(advice.reason.contains("(StepCap)"), "{}", advice.reason);
+}
+
+/// The offline advice for the wedged situation.
+fn offline() -> Advice {
+    OfflineAdvisor
+        .advise(&Situation::wedged().context())
+        .unwrap()
+}
+
+#[test]
+fn bad_replies_and_failed_calls_fall_back_to_the_offline_rules() {
+    let good = reply([0.7, 0.8, 14.0, 0.8, 0.9, 1.4, 1.0], "fine");
+    let mut missing: Value = serde_json::from_str(&good).unwrap();
+    missing.as_object_mut().unwrap().remove("omega");
+    let slow = || ScriptedResponse::completion(&good).with_delay(Duration::from_millis(1200));
+    let error_500 = || ScriptedResponse::json(500, &json!({"error": {"message": "overloaded"}}));
+    let cases: Vec<(&str, Vec<ScriptedResponse>, &str)> = vec![
+        (
+            "NaN",
+            vec![ScriptedResponse::completion(&good.replace("0.7", "NaN"))],
+            "q_s",
+        ),
+        (
+            "string",
+            vec![ScriptedResponse::completion(
+                &good.replace("14.0", "\"14\""),
+            )],
+            "eta",
+        ),
+        (
+            "infinite",
+            vec![ScriptedResponse::completion(&good.replace("14.0", "1e999"))],
+            "eta",
+        ),
+        (
+            "missing",
+            vec![ScriptedResponse::completion(&missing.to_string())],
+            "omega",
+        ),
+        (
+            "malformed",
+            vec![ScriptedResponse::completion(r#"{"q_s": 0.7, "p_v":"#)],
+            "EOF",
+        ),
+        (
+            "prose",
+            vec![ScriptedResponse::completion("I would lower q_s.")],
+            "lower q_s",
+        ),
+        (
+            "refusal",
+            vec![ScriptedResponse::json(200, &refusal("I cannot help."))],
+            "refused",
+        ),
+        (
+            "http 500",
+            vec![
+                error_500(),
+                error_500(),
+                ScriptedResponse::completion(&good),
+            ],
+            "HTTP 500",
+        ),
+        (
+            "timeout",
+            vec![slow(), slow(), ScriptedResponse::completion(&good)],
+            "timed out",
+        ),
+    ];
+    let expected = offline();
+    for (name, script, why) in cases {
+        let (advice, advisor, _server) = advise(script, LlmAdvisorSettings::default(), |s| {
+            s.request_timeout = 0.4
+        });
+        assert_eq!(
+            (advice.params, advice.weights),
+            (expected.params, expected.weights),
+            "{name}"
+        );
+        assert!(
+            advice.reason.starts_with("offline fallback (llm: "),
+            "{name}: {}",
+            advice.reason
+        );
+        assert!(
+            advice.reason.ends_with(&expected.reason),
+            "{name}: {}",
+            advice.reason
+        );
+        let fallback = advisor.last_call().unwrap().fallback.unwrap();
+        assert!(fallback.contains(why), "{name}: {fallback}");
+    }
+}
+
+#[test]
+fn vlm_mode_attaches_the_local_map() {
+    let content = reply([0.7, 0.8, 14.0, 0.8, 0.9, 1.4, 1.0], "seen the map");
+    let settings = LlmAdvisorSettings {
+        vision: Some(MapView::new(footprint())),
+        ..LlmAdvisorSettings::default()
+    };
+    let (advice, advisor, server) = advise(
+        vec![ScriptedResponse::completion(&content)],
+        settings,
+        |_| {},
+    );
+    assert_eq!(advice.reason, "seen the map");
+    assert!(advisor.last_call().unwrap().image_bytes > 100);
+    let body = &server.requests()[0].body;
+    let parts = &body["messages"][1]["content"];
+    assert!(parts[0]["text"].as_str().unwrap().contains("Epoch k=5"));
+    let url = parts[1]["image_url"]["url"].as_str().unwrap();
+    // base64 of the PNG signature \x89PNG\r\n\x1a\n.
+    assert!(
+        url.starts_with("data:image/png;base64,iVBORw0KGgo"),
+        "{}",
+        &url[..40]
+    );
+    let system = body["messages"][0]["content"].as_str().unwrap();
+    assert!(
+        system.contains("attached image is the local map, 256 x 256 px"),
+        "{system}"
+    );
+}
