@@ -1,5 +1,5 @@
-//! The local map a vision-language model is shown: obstacle points, the recent trajectory,
-//! the robot's footprint and heading, centred on the robot with world-aligned axes (x right,
+//! The local map a vision-language model is shown: a 1 m grid, obstacle points, the recent
+//! trajectory, the robot's footprint and heading, centred on the robot with world-aligned axes (x right,
 //! y up), drawn into an RGB buffer at a fixed scale (no text, so no fonts) and encoded as PNG.
 
 use nalgebra::Vector2;
@@ -11,6 +11,8 @@ use std::fmt;
 
 /// Background.
 pub const BACKGROUND: RGBColor = WHITE;
+/// Grid lines, every metre of the world frame.
+pub const GRID: RGBColor = RGBColor(220, 220, 220);
 /// Obstacle points.
 pub const OBSTACLE: RGBColor = BLACK;
 /// The recent trajectory.
@@ -105,6 +107,24 @@ fn draw(
     let pose = c.tick.pose;
     let root = BitMapBackend::with_buffer(rgb, (view.size_px, view.size_px)).into_drawing_area();
     root.fill(&BACKGROUND)?;
+    let half = view.span() / 2.0;
+    let metres = |centre: f64| (centre - half).ceil() as i64..=(centre + half).floor() as i64;
+    for m in metres(pose.x) {
+        let x = m as f64;
+        let ends = vec![
+            view.pixel(pose, x, pose.y - half),
+            view.pixel(pose, x, pose.y + half),
+        ];
+        root.draw(&PathElement::new(ends, GRID))?;
+    }
+    for m in metres(pose.y) {
+        let y = m as f64;
+        let ends = vec![
+            view.pixel(pose, pose.x - half, y),
+            view.pixel(pose, pose.x + half, y),
+        ];
+        root.draw(&PathElement::new(ends, GRID))?;
+    }
     let path: Vec<(i32, i32)> = c
         .trajectory
         .iter()

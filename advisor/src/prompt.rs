@@ -127,9 +127,9 @@ pub fn system_prompt(map: Option<&MapView>) -> String {
         let _ = write!(
             text,
             "\nThe attached image is the local map, {px} x {px} px, centred on the robot, x to \
-             the right, y up (world axes), {m:.3} m per pixel ({span:.1} m across): black dots are \
-             obstacle points, the blue line is the recent trajectory, the green polygon is the \
-             robot's footprint and the red line its heading.",
+             the right, y up (world axes), {m:.3} m per pixel ({span:.1} m across), light grey grid lines every metre: black dots \
+             are obstacle points, the blue line is the recent trajectory, the green polygon is \
+             the robot's footprint and the red line its heading.",
             px = view.size_px,
             m = view.metres_per_px,
             span = view.span(),

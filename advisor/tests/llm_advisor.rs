@@ -1,5 +1,6 @@
 //! LlmAdvisor against the loopback server: good replies are used, wild ones clipped, bad ones
-//! and failed calls fall back to the offline rules.
+//! and failed calls fall back to the offline rules; inside core's epoch loop only IL epochs
+//! ask the model.
 
 mod common;
 
@@ -7,7 +8,11 @@ use common::{Situation, footprint};
 use serde_json::{Value, json};
 use serp_advisor::prompt::SCHEMA_NAME;
 use serp_advisor::{LlmAdvisor, LlmAdvisorSettings, MapView};
-use serp_core::ase::{Advice, Advisor, OfflineAdvisor, Tunables, WEIGHT_BOUNDS};
+use serp_core::ase::{
+    Advice, Advisor, Ase, AseSettings, EpochInput, EpochKind, OfflineAdvisor, Outcome, Status,
+    Tunables, WEIGHT_BOUNDS,
+};
+use serp_core::sensitivity::LossWeights;
 use serp_llm::loopback::{LoopbackServer, ScriptedResponse, refusal};
 use serp_llm::{OpenAiClient, OpenAiSettings, ResponseFormat, Usage};
 use std::time::Duration;
@@ -267,5 +272,52 @@ fn vlm_mode_attaches_the_local_map() {
     assert!(
         system.contains("attached image is the local map, 256 x 256 px"),
         "{system}"
+    );
+}
+
+#[test]
+fn ase_asks_the_model_at_il_epochs_only() {
+    let reply = json!({
+        "q_s": 0.6, "p_v": 0.7, "eta": 15.0,
+        "alpha": 0.7, "beta": 0.8, "gamma": 1.5, "omega": 1.0,
+        "reason": "wedged: loosen tracking, more clearance reward",
+    });
+    let server =
+        LoopbackServer::start(vec![ScriptedResponse::completion(&reply.to_string())]).unwrap();
+    let advisor = LlmAdvisor::new(client(&server, |_| {}), LlmAdvisorSettings::default());
+    let settings = AseSettings {
+        epochs: 4,
+        il_every: 2,
+        ..AseSettings::default()
+    };
+    let mut ase = Ase::new(common::params(), LossWeights::default(), settings).unwrap();
+    let situation = Situation::wedged();
+    let input = EpochInput {
+        failure: &situation.failure,
+        evaluation: situation.context().evaluation,
+    };
+    let kinds: Vec<EpochKind> = (0..3)
+        .map(|_| {
+            let epoch = ase.next(&input, &advisor).unwrap();
+            let status = ase.record(Outcome::Failed(situation.failure.kind)).unwrap();
+            assert_eq!(status, Status::Failed);
+            epoch.kind
+        })
+        .collect();
+    assert_eq!(kinds, [EpochKind::Ad, EpochKind::Ad, EpochKind::Il]);
+    assert_eq!(server.requests().len(), 1, "one IL epoch, one call");
+    let il = &ase.history()[2];
+    assert_eq!(
+        (il.params.q_s, il.params.p_v, il.params.eta),
+        (0.6, 0.7, 15.0)
+    );
+    assert_eq!((il.weights.gamma, il.weights.alpha), (1.5, 0.7));
+    assert_eq!(il.reason, "wedged: loosen tracking, more clearance reward");
+    let user = server.requests()[0].body["messages"][1]["content"].clone();
+    assert!(
+        user.as_str()
+            .unwrap()
+            .contains("k=1 gradient after stationary"),
+        "{user}"
     );
 }

@@ -3,7 +3,7 @@
 mod common;
 
 use common::{Situation, footprint};
-use serp_advisor::map::{FOOTPRINT, OBSTACLE, TRAJECTORY};
+use serp_advisor::map::{FOOTPRINT, GRID, OBSTACLE, TRAJECTORY};
 use serp_advisor::{MapView, render_local_map};
 
 /// Decoded RGB image: width, height, pixels.
@@ -41,10 +41,11 @@ fn the_map_shows_obstacles_trajectory_and_robot_where_they_are() {
     let tick = ctx.failure.context.trajectory[10].pose;
     assert_eq!(at(tick.x, tick.y), rgb_of(TRAJECTORY));
     assert_eq!(
-        at(pose.x - 2.0, pose.y + 3.0),
+        at(pose.x - 2.5, pose.y + 2.5),
         [255, 255, 255],
         "empty space"
     );
+    assert_eq!(at(2.0, 3.5), rgb_of(GRID), "the grid line x = 2 m");
     let small = MapView {
         size_px: 64,
         ..view.clone()

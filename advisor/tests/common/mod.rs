@@ -1,9 +1,11 @@
 //! A realistic IL situation: a Hunter-sized robot wedged in front of a narrow gap after
-//! four gradient epochs.
+//! five gradient epochs.
 
-use serp_core::ase::failure::{FailureContext, Tick};
+use nalgebra::Vector2;
+use serp_core::ase::failure::Sample;
 use serp_core::ase::{
-    AdvisorContext, EpochKind, EpochRecord, Failure, FailureKind, Outcome, Tunables,
+    AdvisorContext, EpochKind, EpochRecord, Failure, FailureDetector, FailureKind,
+    FailureThresholds, Outcome, Tunables,
 };
 use serp_core::footprint::Footprint;
 use serp_core::kinematics::{Control, Pose};
@@ -32,47 +34,49 @@ pub fn footprint() -> Footprint {
 }
 
 impl Situation {
-    /// Stationary at (4.0, 1.0) heading 0.1 rad, 0.35 m from the posts of a gap.
+    /// Stationary at (4.0, 1.0) heading 0.1 rad, 0.35 m from the posts of a gap, as core's
+    /// failure detector reports it: 3 s of driving up at 0.8 m/s (10 Hz), then standing
+    /// still until the stall time (5 s) runs out. Five gradient epochs have failed since.
     pub fn wedged() -> Self {
-        let pose = Pose::new(4.0, 1.0, 0.1);
-        // 5 s at 10 Hz: driving up at 0.8 m/s, then creeping to a stop.
-        let trajectory: Vec<Tick> = (0..50)
-            .map(|i| {
-                let t = 20.0 + i as f64 * 0.1;
+        let posts = [
+            Vector2::new(5.2, 0.3),
+            Vector2::new(4.9, 1.45),
+            Vector2::new(3.0, 2.6),
+            Vector2::new(4.95, 0.5),
+            Vector2::new(5.1, 1.6),
+        ];
+        let mut detector =
+            FailureDetector::new(FailureThresholds::default(), 100).expect("valid thresholds");
+        detector.begin(params());
+        let failure = (0..200)
+            .find_map(|i| {
+                let back = 0.08 * 30usize.saturating_sub(i) as f64;
                 let speed = if i < 30 { 0.8 } else { 0.01 };
-                let back = if i < 30 { 0.08 * (30 - i) as f64 } else { 0.0 };
-                Tick {
-                    time: t,
-                    pose: Pose::new(pose.x - back, pose.y - 0.1 * back, 0.1),
+                let sample = Sample {
+                    time: 20.0 + i as f64 * 0.1,
+                    pose: Pose::new(4.0 - back, 1.0 - 0.1 * back, 0.1),
                     speed,
                     command: Control {
                         v: speed,
                         steer: 0.02,
                     },
-                }
+                    clearance: 0.35 + back,
+                    obstacles: &posts,
+                    goal_distance: Some(6.2 + back),
+                    target_seen: None,
+                    loss: Some(41.5),
+                };
+                detector.observe(&sample).expect("a valid sample").cloned()
             })
-            .collect();
-        let tick = *trajectory.last().expect("ticks");
-        let failure = Failure {
-            kind: FailureKind::Stationary,
-            context: FailureContext {
-                tick,
-                clearance: 0.35,
-                goal_distance: Some(6.2),
-                goal_elapsed: 24.9,
-                still_for: 5.0,
-                nearest: vec![[4.9, 1.45], [4.95, 0.5], [5.1, 1.6], [5.2, 0.3], [3.0, 2.6]],
-                trajectory,
-                params: params(),
-                loss: Some(41.5),
-            },
-        };
+            .expect("the stall is detected");
+        assert_eq!(failure.kind, FailureKind::Stationary);
         // AD nudged q_s, p_v down and eta up a little each time, the loss fell slowly.
         let history = vec![
-            ad_epoch(0, 48.0, [1.0, 1.0, 10.0]),
-            ad_epoch(1, 46.1, [0.98, 0.96, 10.1]),
-            ad_epoch(2, 44.0, [0.97, 0.93, 10.2]),
-            ad_epoch(3, 42.8, [1.0, 1.0, 10.0]),
+            ad_epoch(0, 48.0, [0.98, 0.96, 10.1]),
+            ad_epoch(1, 46.1, [0.97, 0.93, 10.2]),
+            ad_epoch(2, 44.0, [0.95, 0.9, 10.3]),
+            ad_epoch(3, 42.8, [0.98, 0.95, 10.1]),
+            ad_epoch(4, 42.0, [1.0, 1.0, 10.0]),
         ];
         Situation { failure, history }
     }
@@ -80,7 +84,7 @@ impl Situation {
     /// The advisor's view at epoch 5 (an IL epoch with il_every = 5).
     pub fn context(&self) -> AdvisorContext<'_> {
         AdvisorContext {
-            epoch: self.history.len() + 1,
+            epoch: self.history.len(),
             failure: &self.failure,
             params: params(),
             weights: LossWeights::default(),
