@@ -80,7 +80,9 @@ enum Attempt {
     Fail(LlmError),
 }
 
-/// A blocking client of one OpenAI-compatible server and model.
+/// A blocking client of one OpenAI-compatible server and model. It may be made and dropped
+/// anywhere, but [`ChatModel::complete`] blocks: from async code call it in
+/// `tokio::task::spawn_blocking` (reqwest panics when it blocks a runtime thread).
 pub struct OpenAiClient {
     http: Client,
     url: String,
@@ -156,10 +158,12 @@ impl OpenAiClient {
             }
         };
         install_crypto_provider();
-        let http = Client::builder()
-            .connect_timeout(connect)
-            .timeout(request)
-            .build()
+        let builder = Client::builder().connect_timeout(connect).timeout(request);
+        // reqwest's blocking builder panics inside an async runtime; building on a thread of
+        // its own lets async code (the daemon's start-up) make clients too.
+        let http = std::thread::spawn(move || builder.build())
+            .join()
+            .map_err(|_| LlmError::Config("the HTTP client set-up panicked".to_string()))?
             .map_err(|e| LlmError::Config(format!("HTTP client: {e}")))?;
         Ok(OpenAiClient {
             http,

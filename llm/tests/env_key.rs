@@ -1,20 +1,23 @@
-//! The API key comes from the named environment variable. Alone in its test binary: it
-//! changes the process environment, which is only sound while no other thread runs.
+//! The API key comes from the named environment variable. Alone in its test binary: it sets
+//! a variable, which is only sound before any other thread runs.
 
 use serp_llm::loopback::{LoopbackServer, ScriptedResponse};
 use serp_llm::{ChatModel, ChatRequest, OpenAiClient, OpenAiSettings};
 
 #[test]
 fn the_authorization_header_follows_the_environment_variable() {
-    const VAR: &str = "SERP_LLM_ENV_KEY_TEST";
+    const SET: &str = "SERP_LLM_ENV_KEY_TEST";
+    const UNSET: &str = "SERP_LLM_ENV_KEY_TEST_UNSET";
+    // SAFETY: the only test of this binary, before it starts any thread.
+    unsafe { std::env::set_var(SET, "sk-from-env") };
     let server = LoopbackServer::start(vec![
         ScriptedResponse::completion("a"),
         ScriptedResponse::completion("b"),
     ])
     .unwrap();
-    let s = OpenAiSettings {
+    let settings = |var: &str| OpenAiSettings {
         base_url: server.base_url(),
-        api_key_env: VAR.to_string(),
+        api_key_env: var.to_string(),
         ..OpenAiSettings::default()
     };
     let request = ChatRequest {
@@ -25,12 +28,8 @@ fn the_authorization_header_follows_the_environment_variable() {
         max_tokens: 8,
         temperature: 0.0,
     };
-    // SAFETY: the only test of this binary; no other thread reads the environment now.
-    unsafe { std::env::set_var(VAR, "sk-from-env") };
-    let with_key = OpenAiClient::new(&s).unwrap();
-    // SAFETY: as above.
-    unsafe { std::env::remove_var(VAR) };
-    let without_key = OpenAiClient::new(&s).unwrap();
+    let with_key = OpenAiClient::new(&settings(SET)).unwrap();
+    let without_key = OpenAiClient::new(&settings(UNSET)).unwrap();
     with_key.complete(&request).unwrap();
     without_key.complete(&request).unwrap();
     let requests = server.requests();

@@ -6,6 +6,7 @@ use serp_llm::{
     ChatModel, ChatRequest, Completion, LlmError, OpenAiClient, OpenAiSettings, ReplySchema,
     ResponseFormat, Usage,
 };
+use std::sync::Arc;
 use std::time::Duration;
 
 fn settings(server: &LoopbackServer) -> OpenAiSettings {
@@ -317,4 +318,23 @@ fn a_key_is_sent_as_bearer_and_an_image_as_a_data_url() {
         content[1]["image_url"]["url"],
         "data:image/png;base64,iVBORw=="
     );
+}
+
+#[test]
+fn async_code_makes_the_client_and_calls_it_in_spawn_blocking() {
+    let server = LoopbackServer::start(vec![ScriptedResponse::completion("{}")]).unwrap();
+    let s = settings(&server);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let done = runtime.block_on(async move {
+        let client = Arc::new(OpenAiClient::with_api_key(&s, None).unwrap());
+        let shared = Arc::clone(&client);
+        tokio::task::spawn_blocking(move || shared.complete(&request()))
+            .await
+            .unwrap()
+    });
+    assert_eq!(done.unwrap().content, "{}");
 }
