@@ -174,7 +174,7 @@ fn weights_text(w: &LossWeights) -> String {
 }
 
 /// Up to `n` ticks evenly spread over `ticks`, the last one always included.
-pub fn subsample(ticks: &[Tick], n: usize) -> Vec<Tick> {
+fn subsample(ticks: &[Tick], n: usize) -> Vec<Tick> {
     if ticks.len() <= n {
         return ticks.to_vec();
     }

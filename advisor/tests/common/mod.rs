@@ -13,7 +13,9 @@ use serp_core::sensitivity::{LossGradient, LossWeights, ParamGradient};
 
 /// The failure and the epochs before it.
 pub struct Situation {
+    /// The failure of the last attempt, with its context.
     pub failure: Failure,
+    /// The failed epochs so far, oldest first.
     pub history: Vec<EpochRecord>,
 }
 
