@@ -164,7 +164,7 @@ fn bad_replies_and_failed_calls_fall_back_to_the_offline_rules() {
     let good = reply([0.7, 0.8, 14.0, 0.8, 0.9, 1.4, 1.0], "fine");
     let mut missing: Value = serde_json::from_str(&good).unwrap();
     missing.as_object_mut().unwrap().remove("omega");
-    let slow = || ScriptedResponse::completion(&good).with_delay(Duration::from_millis(1200));
+    let slow = || ScriptedResponse::completion(&good).with_delay(Duration::from_millis(2500));
     let error_500 = || ScriptedResponse::json(500, &json!({"error": {"message": "overloaded"}}));
     let cases: Vec<(&str, Vec<ScriptedResponse>, &str)> = vec![
         (
@@ -222,7 +222,7 @@ fn bad_replies_and_failed_calls_fall_back_to_the_offline_rules() {
     let expected = offline();
     for (name, script, why) in cases {
         let (advice, advisor, _server) = advise(script, LlmAdvisorSettings::default(), |s| {
-            s.request_timeout = 0.4
+            s.request_timeout = 1.0
         });
         assert_eq!(
             (advice.params, advice.weights),

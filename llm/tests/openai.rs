@@ -211,8 +211,8 @@ fn other_client_errors_are_not_retried() {
 
 #[test]
 fn a_timeout_is_retried_and_then_an_error() {
-    let slow = || ScriptedResponse::completion("{}").with_delay(Duration::from_millis(1500));
-    let fast = |s: &mut OpenAiSettings| s.request_timeout = 0.3;
+    let slow = || ScriptedResponse::completion("{}").with_delay(Duration::from_millis(2500));
+    let fast = |s: &mut OpenAiSettings| s.request_timeout = 1.0;
     let (_, result) = call(vec![slow(), ScriptedResponse::completion("{}")], fast);
     assert_eq!(result.unwrap().attempts, 2);
     let (_, result) = call(vec![slow(), slow()], |s| {
