@@ -44,6 +44,16 @@
 //! [safety]
 //! arm_at_start = false              # true only for the simulator: start armed
 //!
+//! [ase]                             # local replanning; thresholds and epochs: [mpc.ase]
+//! advisor = "offline"               # IL advisor: "offline" (rules) or "openai"
+//! vision = false                    # openai: attach a PNG of the local map (VLMs)
+//! [ase.openai]                      # any OpenAI-compatible server (vLLM, Ollama, …)
+//! base_url = "http://127.0.0.1:8000/v1"
+//! model = "gpt-4o-mini"
+//! api_key_env = "OPENAI_API_KEY"    # the key's environment variable (unset: no key)
+//! request_timeout = 60.0            # [s] per attempt; the robot holds meanwhile
+//! max_retries = 3
+//!
 //! control_socket = "/run/serpd/serpd.sock"   # local control socket (mode 0600)
 //!
 //! [log]
@@ -54,6 +64,7 @@ use serde::{Deserialize, Serialize};
 use serp_core::params::PlannerParams;
 use serp_core::toml_source::{Source, SourceError};
 use serp_core::vehicle::VehicleProfile;
+use serp_llm::OpenAiSettings;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
@@ -87,6 +98,9 @@ pub struct Config {
     /// Arming policy.
     #[serde(default)]
     pub safety: SafetyConfig,
+    /// Local replanning (ASE): the advisor.
+    #[serde(default)]
+    pub ase: AseConfig,
     /// Path of the local control socket (`serpd status`, `serpd params dump` use it).
     #[serde(default = "default_socket")]
     pub control_socket: PathBuf,
@@ -180,6 +194,30 @@ pub struct OperatorConfig {
 pub struct SafetyConfig {
     /// Start armed (for the simulator only; a real base waits for an explicit arm).
     pub arm_at_start: bool,
+}
+
+/// Local replanning: which advisor the IL epochs ask.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AseConfig {
+    /// The advisor.
+    pub advisor: AdvisorKind,
+    /// With `openai`: send the model a PNG of the local map (for vision-language models).
+    pub vision: bool,
+    /// The server, with `advisor = "openai"`.
+    pub openai: Option<OpenAiSettings>,
+}
+
+/// Which advisor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AdvisorKind {
+    /// serp's rules ([`serp_core::ase::OfflineAdvisor`]); no network.
+    #[default]
+    Offline,
+    /// An OpenAI-compatible chat model ([`serp_advisor::LlmAdvisor`]), falling back to
+    /// the rules whenever it fails.
+    Openai,
 }
 
 /// Log output.
@@ -314,7 +352,25 @@ impl Config {
         if self.operator.system_id == 0 {
             return Err(invalid("operator.system_id", "0 is the broadcast id"));
         }
-        Ok(())
+        self.check_ase()
+    }
+
+    fn check_ase(&self) -> Result<(), Invalid> {
+        let ase = &self.ase;
+        match (ase.advisor, &ase.openai) {
+            (AdvisorKind::Openai, None) => Err(invalid(
+                "ase.advisor",
+                "\"openai\" needs an [ase.openai] table (base_url, model, …)",
+            )),
+            (AdvisorKind::Offline, _) if ase.vision => {
+                Err(invalid("ase.vision", "only the openai advisor sees images"))
+            }
+            (_, Some(openai)) => openai
+                .check()
+                .map(drop)
+                .map_err(|e| invalid("ase.openai", e.to_string())),
+            _ => Ok(()),
+        }
     }
 
     fn check_base(&self) -> Result<(), Invalid> {
@@ -502,5 +558,25 @@ mod tests {
         assert!(e.message.contains("roomba"), "{e}");
         let e = Config::parse("robot_id = \"x\"\n", "empty.toml").unwrap_err();
         assert!(e.message.contains("missing field"), "{e}");
+    }
+
+    #[test]
+    fn the_ase_advisor_is_offline_unless_a_server_is_configured() {
+        let (text, _) = profile("hunter2.toml");
+        let config = Config::parse(&text, "h.toml").unwrap();
+        assert_eq!(config.ase.advisor, AdvisorKind::Offline);
+        let openai = "[ase]\nadvisor = \"openai\"\nvision = true\n[ase.openai]\n\
+                      base_url = \"http://127.0.0.1:9/v1\"\nmodel = \"qwen-vl\"\n\n[log]";
+        let config = Config::parse(&text.replacen("[log]", openai, 1), "h.toml").unwrap();
+        let server = config.ase.openai.as_ref().unwrap();
+        assert_eq!((server.model.as_str(), config.ase.vision), ("qwen-vl", true));
+        assert_eq!(Config::parse(&config.to_toml(), "effective").unwrap(), config);
+        let e = error("[log]", "[ase]\nadvisor = \"openai\"\n\n[log]");
+        assert_eq!(e.field, "ase.advisor", "{e}");
+        let e = error("[log]", "[ase]\nvision = true\n\n[log]");
+        assert_eq!(e.field, "ase.vision", "{e}");
+        let bad_url = openai.replace("http://127.0.0.1:9/v1", "ftp://x");
+        let e = error("[log]", &bad_url);
+        assert!(e.field == "ase.openai" && e.message.contains("ftp://x"), "{e}");
     }
 }

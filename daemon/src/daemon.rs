@@ -2,6 +2,7 @@
 //! navigator, base watcher, operator link — and runs until SIGINT/SIGTERM or until a task
 //! that safety depends on ends. On the way out the base gets a stop frame.
 
+use crate::config::AdvisorKind;
 use crate::config::{BaseConfig, Config};
 use crate::control::ControlLoop;
 use crate::control_socket;
@@ -9,15 +10,19 @@ use crate::events::{Events, Severity};
 use crate::navigator::Navigator;
 use crate::operator::{self, Identity, Link, LinkConfig};
 use crate::perception_feed;
+use crate::recovery::BoxedAdvisor;
 use crate::safety::StopReason;
 use crate::state::Shared;
+use serp_advisor::{LlmAdvisor, LlmAdvisorSettings, MapView};
 use serp_core::ase::OfflineAdvisor;
 use serp_core::kinematics::Kinematics;
+use serp_core::mpc::RobotModel;
 use serp_hal::agilex;
 use serp_hal::base::{
     AgileXBase, AgileXConfig, AnyBase, Base, Health, MavlinkBase, MavlinkConfig, RoverSteering,
     Steering,
 };
+use serp_llm::OpenAiClient;
 use std::fmt;
 use std::future::Future;
 use std::sync::Arc;
@@ -91,13 +96,14 @@ impl Daemon {
             config.safety.arm_at_start,
             events,
         ));
+        let advisor = advisor(&config, &robot)?;
         let control = ControlLoop::new(
             shared.clone(),
             base.clone(),
             robot,
             config.control,
             config.perception.clone(),
-            Box::new(OfflineAdvisor),
+            advisor,
         )
         .map_err(RunError::Setup)?;
         let navigator = Navigator::new(
@@ -245,6 +251,26 @@ fn link_config(config: &Config) -> LinkConfig {
         max_speed: config.vehicle.max_speed,
         tick_period_ms: 1e3 / config.control.rate,
     }
+}
+
+/// The IL advisor the configuration names.
+fn advisor(config: &Config, robot: &RobotModel) -> Result<BoxedAdvisor, RunError> {
+    let ase = &config.ase;
+    let Some(openai) = ase
+        .openai
+        .as_ref()
+        .filter(|_| ase.advisor == AdvisorKind::Openai)
+    else {
+        return Ok(Box::new(OfflineAdvisor));
+    };
+    let client =
+        OpenAiClient::new(openai).map_err(|e| RunError::Setup(format!("ase.openai: {e}")))?;
+    let settings = LlmAdvisorSettings {
+        vision: ase.vision.then(|| MapView::new(robot.footprint.clone())),
+        ..LlmAdvisorSettings::default()
+    };
+    info!(model = %openai.model, url = %openai.base_url, vision = ase.vision, "ASE advisor: OpenAI-compatible");
+    Ok(Box::new(LlmAdvisor::new(client, settings)))
 }
 
 /// Opens the bus and runs the driver's start-up sequence.

@@ -13,14 +13,14 @@ use crate::error::{LlmError, snippet};
 use crate::wire::{parse_reply, rejects_json_schema, request_body};
 use reqwest::blocking::{Client, Response};
 use reqwest::header::{AUTHORIZATION, HeaderValue, RETRY_AFTER};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::sync::Once;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Where and how to reach an OpenAI-compatible server. Deserialises from a config table
 /// (missing keys take the defaults).
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OpenAiSettings {
     /// API base, e.g. `http://127.0.0.1:8000/v1` (vLLM, llama-server) or
@@ -65,6 +65,30 @@ impl OpenAiSettings {
             .ok()
             .filter(|d| !d.is_zero())
             .ok_or_else(|| LlmError::Config(format!("{what} = {value} s is not a positive time")))
+    }
+
+    /// Checks the settings without making a client: the URL scheme, a model name and
+    /// positive times. Returns the base URL without a trailing slash and the four times
+    /// (connect, request, backoff base, backoff max).
+    pub fn check(&self) -> Result<(&str, [Duration; 4]), LlmError> {
+        let base = self.base_url.trim_end_matches('/');
+        if !(base.starts_with("http://") || base.starts_with("https://")) {
+            return Err(LlmError::Config(format!(
+                "base_url `{base}` is not an http:// or https:// URL"
+            )));
+        }
+        if self.model.is_empty() {
+            return Err(LlmError::Config("model is empty".to_string()));
+        }
+        Ok((
+            base,
+            [
+                OpenAiSettings::seconds("connect_timeout", self.connect_timeout)?,
+                OpenAiSettings::seconds("request_timeout", self.request_timeout)?,
+                OpenAiSettings::seconds("backoff_base", self.backoff_base)?,
+                OpenAiSettings::seconds("backoff_max", self.backoff_max)?,
+            ],
+        ))
     }
 }
 
@@ -131,19 +155,7 @@ impl OpenAiClient {
     /// A client for `settings` with this API key (`None` or empty: no `Authorization`
     /// header); `settings.api_key_env` is not read.
     pub fn with_api_key(settings: &OpenAiSettings, key: Option<&str>) -> Result<Self, LlmError> {
-        let base = settings.base_url.trim_end_matches('/');
-        if !(base.starts_with("http://") || base.starts_with("https://")) {
-            return Err(LlmError::Config(format!(
-                "base_url `{base}` is not an http:// or https:// URL"
-            )));
-        }
-        if settings.model.is_empty() {
-            return Err(LlmError::Config("model is empty".to_string()));
-        }
-        let connect = OpenAiSettings::seconds("connect_timeout", settings.connect_timeout)?;
-        let request = OpenAiSettings::seconds("request_timeout", settings.request_timeout)?;
-        let backoff_base = OpenAiSettings::seconds("backoff_base", settings.backoff_base)?;
-        let backoff_max = OpenAiSettings::seconds("backoff_max", settings.backoff_max)?;
+        let (base, [connect, request, backoff_base, backoff_max]) = settings.check()?;
         let auth = match key.filter(|k| !k.is_empty()) {
             None => None,
             Some(k) => {
