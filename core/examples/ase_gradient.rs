@@ -13,11 +13,10 @@
 //! Exit codes: 0 on success, 1 if the tick or the gradient fails, 2 for a bad command line,
 //! an unreadable file or an invalid scene.
 
-use serp_core::closed_loop::{Scenario, Sensor};
+use serp_core::ase::episode;
+use serp_core::closed_loop::Scenario;
 use serp_core::kinematics::Control;
-use serp_core::mpc::{Mpc, RefPoint, StepInput};
 use serp_core::params::ParamId;
-use serp_core::reference::PathTracker;
 use serp_core::scene::{self, SceneError};
 use serp_core::sensitivity::{LossGradient, LossWeights, Sensitivity};
 use std::process::ExitCode;
@@ -106,19 +105,7 @@ fn load(args: &Args) -> Result<Scenario, String> {
 
 /// Solves one tick from the start pose and differentiates the loss at its plan.
 fn gradient(s: &Scenario) -> Result<LossGradient, String> {
-    let mut mpc = Mpc::new(s.robot.clone(), s.params).map_err(|e| format!("MPC: {e}"))?;
-    let mut tracker = PathTracker::new(&s.path).map_err(|e| format!("path: {e}"))?;
-    let mut reference = vec![RefPoint::default(); s.params.horizon];
-    let decel = 0.5 * s.robot.max_accel;
-    tracker.reference(s.start, s.ref_speed, decel, s.params.dt, &mut reference);
-    let mut sensor = Sensor::new(s.params.max_points, s.sensing_range);
-    let input = StepInput {
-        pose: s.start,
-        last_control: Control::default(),
-        reference: &reference,
-        obstacles: sensor.sense(s.start, &s.obstacles),
-    };
-    mpc.step(&input).map_err(|e| format!("MPC tick: {e}"))?;
+    let mpc = episode::solved_tick(s, s.start, Control::default()).map_err(|e| e.to_string())?;
     Sensitivity::new(&mpc)
         .gradient(&mpc, &LossWeights::default(), s.goal)
         .map_err(|e| format!("gradient: {e}"))

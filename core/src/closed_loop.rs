@@ -10,6 +10,7 @@ use crate::reference::{PathError, PathTracker};
 use nalgebra::Vector2;
 use serde::Serialize;
 use std::fmt;
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// A navigation problem: a robot, where it starts and must go, the path to follow, obstacles.
@@ -119,6 +120,19 @@ impl std::error::Error for RunError {}
 
 /// Runs the scenario, calling `on_step` after every step.
 pub fn run(scenario: &Scenario, mut on_step: impl FnMut(&StepRecord)) -> Result<Summary, RunError> {
+    run_until(scenario, |r| {
+        on_step(r);
+        ControlFlow::Continue(())
+    })
+}
+
+/// Runs the scenario like [`run`], but stops as soon as `on_step` breaks (e.g. once a
+/// failure detector fired: the rest of a failed attempt is not worth simulating). The step
+/// that broke is still driven, so [`Summary::steps`] counts it.
+pub fn run_until(
+    scenario: &Scenario,
+    mut on_step: impl FnMut(&StepRecord) -> ControlFlow<()>,
+) -> Result<Summary, RunError> {
     let mut mpc = Mpc::new(scenario.robot.clone(), scenario.params).map_err(RunError::Config)?;
     let mut tracker = PathTracker::new(&scenario.path).map_err(RunError::Path)?;
     let mut sensor = Sensor::new(scenario.params.max_points, scenario.sensing_range);
@@ -158,7 +172,7 @@ pub fn run(scenario: &Scenario, mut on_step: impl FnMut(&StepRecord)) -> Result<
             summary.failed_ticks += 1;
             e.stop
         });
-        on_step(&StepRecord {
+        let flow = on_step(&StepRecord {
             t: step as f64 * dt,
             state: [pose.x, pose.y, pose.theta],
             control: [control.v, control.steer],
@@ -171,6 +185,9 @@ pub fn run(scenario: &Scenario, mut on_step: impl FnMut(&StepRecord)) -> Result<
         let c = clearance(fp, pose, &scenario.obstacles);
         summary.min_clearance = summary.min_clearance.min(c);
         summary.collided |= c <= 0.0;
+        if flow.is_break() {
+            break;
+        }
     }
     summary.reached |= goal_distance(pose, scenario.goal) <= scenario.goal_tolerance;
     summary.solve_ms = Timing::of(&mut times);

@@ -18,3 +18,4 @@ pub mod sensitivity;
 mod test_rng;
 pub mod toml_source;
 pub mod vehicle;
+pub mod world;

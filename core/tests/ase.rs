@@ -12,15 +12,14 @@ use counting_alloc::counted;
 use nalgebra::Vector2;
 use serp_core::ase::failure::Sample;
 use serp_core::ase::{
-    Ase, AseSettings, Epoch, EpochInput, EpochKind, EpochRecord, Failure, FailureDetector,
-    FailureKind, FailureThresholds, OfflineAdvisor, Outcome, Status, Tunables,
+    Ase, AseSettings, EpochInput, EpochKind, EpochRecord, Failure, FailureDetector, FailureKind,
+    FailureThresholds, OfflineAdvisor, Outcome, Tunables, episode,
 };
-use serp_core::closed_loop::{self, Scenario, Sensor};
+use serp_core::closed_loop::Scenario;
 use serp_core::kinematics::Control;
 use serp_core::kinematics::Pose;
-use serp_core::mpc::{Mpc, RefPoint, StepInput};
+use serp_core::mpc::Mpc;
 use serp_core::params::PlannerParams;
-use serp_core::reference::PathTracker;
 use serp_core::sensitivity::{LossWeights, Sensitivity};
 
 /// Width of the gap [m]: 0.23 m each side of the 0.745 m wide Hunter.
@@ -60,62 +59,11 @@ fn thresholds() -> FailureThresholds {
     }
 }
 
-/// Runs the scenario from the start, feeding the detector every tick: `verify_plan`.
+/// `verify_plan` from the start: the failure, if any (else the drive arrived).
 fn attempt(s: &Scenario, detector: &mut FailureDetector) -> Option<Failure> {
-    detector.begin(Tunables::of(&s.params));
-    let fp = &s.robot.footprint;
-    let summary = closed_loop::run(s, |r| {
-        let pose = Pose::new(r.state[0], r.state[1], r.state[2]);
-        let clearance = s
-            .obstacles
-            .iter()
-            .map(|p| fp.signed_distance(pose, *p))
-            .fold(f64::INFINITY, f64::min);
-        let to_goal = (pose.x - s.goal.x).hypot(pose.y - s.goal.y);
-        let sample = Sample {
-            time: r.t,
-            pose,
-            speed: r.control[0],
-            command: Control {
-                v: r.control[0],
-                steer: r.control[1],
-            },
-            clearance,
-            obstacles: &s.obstacles,
-            goal_distance: (to_goal > s.goal_tolerance).then_some(to_goal),
-            target_seen: None,
-            loss: None,
-        };
-        detector
-            .observe(&sample)
-            .expect("finite closed-loop sample");
-    })
-    .expect("scenario runs");
-    let failure = detector.failure().cloned();
-    assert!(
-        failure.is_some() || summary.reached,
-        "neither failed nor arrived: {summary:?}"
-    );
-    failure
-}
-
-/// The MPC solved once at the failing tick (pose and command of the failure context).
-fn failing_tick(s: &Scenario, failure: &Failure) -> Mpc {
-    let tick = failure.context.tick;
-    let mut mpc = Mpc::new(s.robot.clone(), s.params).unwrap();
-    let mut tracker = PathTracker::new(&s.path).unwrap();
-    let mut reference = vec![RefPoint::default(); s.params.horizon];
-    let decel = 0.5 * s.robot.max_accel;
-    tracker.reference(tick.pose, s.ref_speed, decel, s.params.dt, &mut reference);
-    let mut sensor = Sensor::new(s.params.max_points, s.sensing_range);
-    let input = StepInput {
-        pose: tick.pose,
-        last_control: tick.command,
-        reference: &reference,
-        obstacles: sensor.sense(tick.pose, &s.obstacles),
-    };
-    mpc.step(&input).unwrap();
-    mpc
+    episode::attempt(s, detector)
+        .expect("scenario runs")
+        .failure
 }
 
 fn print_table(history: &[EpochRecord]) {
@@ -168,9 +116,19 @@ fn print_table(history: &[EpochRecord]) {
 /// course. The epoch history, and the verified P if one was found within Y epochs.
 fn self_evolve(settings: AseSettings) -> (Vec<EpochRecord>, Option<Tunables>) {
     let w = gap_world();
-    let mut s = gap_scenario(&w, neupan());
+    let s = gap_scenario(&w, PlannerParams::default());
     let mut detector = FailureDetector::new(thresholds(), 50).unwrap();
-    let mut failure = attempt(&s, &mut detector).expect("NeuPAN weights fail");
+    let p0 = Tunables::of(&neupan());
+    let episode = episode::run_episode(
+        &s,
+        p0,
+        LossWeights::default(),
+        settings,
+        &mut detector,
+        &OfflineAdvisor,
+    )
+    .unwrap();
+    let failure = episode.first.failure.as_ref().expect("NeuPAN weights fail");
     assert_eq!(
         failure.kind,
         FailureKind::Stationary,
@@ -178,39 +136,11 @@ fn self_evolve(settings: AseSettings) -> (Vec<EpochRecord>, Option<Tunables>) {
         failure.summary()
     );
     assert!(failure.context.tick.pose.x < 5.0, "{}", failure.summary());
-    eprintln!(
-        "P(0) = {:?}\n  {}",
-        Tunables::of(&s.params),
-        failure.summary()
-    );
-    let mut ase = Ase::new(Tunables::of(&s.params), LossWeights::default(), settings).unwrap();
-    let verified = loop {
-        let mut mpc = failing_tick(&s, &failure);
-        let mut sens = Sensitivity::new(&mpc);
-        let evaluation = ase.evaluate(&mut mpc, &mut sens, s.goal).unwrap();
-        let input = EpochInput {
-            failure: &failure,
-            evaluation,
-        };
-        let Epoch { params, .. } = ase.next(&input, &OfflineAdvisor).unwrap();
-        s.params = params.apply(&s.params).unwrap();
-        let outcome = match attempt(&s, &mut detector) {
-            None => Outcome::Verified,
-            Some(f) => {
-                failure = f;
-                Outcome::Failed(failure.kind)
-            }
-        };
-        match ase.record(outcome).unwrap() {
-            Status::Verified(p) => break Some(p),
-            Status::Failed => {}
-            Status::Exhausted => break None,
-        }
-    };
-    print_table(ase.history());
-    let history = ase.history();
+    eprintln!("P(0) = {p0:?}\n  {}", failure.summary());
+    let history = episode.history;
+    print_table(&history);
     assert!(history.iter().all(|r| r.status_text().len() <= 50));
-    for r in history {
+    for r in &history {
         assert_eq!(
             r.kind == EpochKind::Il,
             settings.is_il(r.k),
@@ -218,7 +148,8 @@ fn self_evolve(settings: AseSettings) -> (Vec<EpochRecord>, Option<Tunables>) {
             r.k
         );
     }
-    (history.to_vec(), verified)
+    assert_eq!(episode.last.verified(), episode.verified.is_some());
+    (history, episode.verified)
 }
 
 #[test]
@@ -262,7 +193,7 @@ fn stalled_tick() -> (Scenario, Failure, Mpc) {
     let s = gap_scenario(&w, neupan());
     let mut detector = FailureDetector::new(thresholds(), 50).unwrap();
     let failure = attempt(&s, &mut detector).expect("NeuPAN weights fail");
-    let mpc = failing_tick(&s, &failure);
+    let mpc = episode::failing_tick(&s, &failure).unwrap();
     (s, failure, mpc)
 }
 

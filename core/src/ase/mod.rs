@@ -13,6 +13,7 @@
 //! closed loop). Nothing here does I/O.
 
 pub mod advisor;
+pub mod episode;
 pub mod epochs;
 pub mod failure;
 

@@ -1,36 +1,13 @@
 //! Shared scene building and independent collision checking for the closed-loop tests.
 #![allow(dead_code)]
 
-use nalgebra::Vector2;
 use parry2d_f64::math::Vector;
 use parry2d_f64::query::PointQuery;
 use serp_core::closed_loop::{self, Scenario, Summary};
 use serp_core::footprint::Footprint;
-use serp_core::kinematics::{Kinematics, Pose};
+use serp_core::kinematics::Kinematics;
 use serp_core::mpc::RobotModel;
-use serp_core::params::PlannerParams;
-
-/// Obstacle points sampled every 5 cm along walls and box outlines.
-#[derive(Default)]
-pub struct World {
-    pub points: Vec<Vector2<f64>>,
-}
-
-impl World {
-    pub fn wall(&mut self, a: (f64, f64), b: (f64, f64)) {
-        let (a, b) = (Vector2::new(a.0, a.1), Vector2::new(b.0, b.1));
-        let n = ((b - a).norm() / 0.05).ceil().max(1.0) as usize;
-        for i in 0..=n {
-            self.points.push(a + (b - a) * (i as f64 / n as f64));
-        }
-    }
-    pub fn rect(&mut self, lo: (f64, f64), hi: (f64, f64)) {
-        self.wall(lo, (hi.0, lo.1));
-        self.wall((hi.0, lo.1), hi);
-        self.wall(hi, (lo.0, hi.1));
-        self.wall((lo.0, hi.1), lo);
-    }
-}
+pub use serp_core::world::World;
 
 pub fn hunter() -> RobotModel {
     RobotModel {
@@ -62,18 +39,7 @@ pub fn scenario(
     start: (f64, f64, f64),
     goal: (f64, f64, f64),
 ) -> Scenario {
-    Scenario {
-        robot,
-        start: Pose::new(start.0, start.1, start.2),
-        goal: Pose::new(goal.0, goal.1, goal.2),
-        path: path.iter().map(|p| Vector2::new(p.0, p.1)).collect(),
-        ref_speed: 1.0,
-        obstacles: w.points.clone(),
-        params: PlannerParams::default(),
-        max_steps: 600,
-        goal_tolerance: 0.3,
-        sensing_range: 10.0,
-    }
+    w.scenario(robot, path, start, goal)
 }
 
 pub fn hunter_scenario(
