@@ -8,7 +8,7 @@
 //! | `box` | 2.5 m corridor, a 0.8 m deep box from the lower wall to 5 cm past the path, leaving 1.2 m above it |
 //! | `room` | a 4 m wide room with five 0.4 m boxes scattered across the path |
 //! | `door-open-N` | Table III: 2.5 m corridor, a centred 1.6 m door at x = 3 m, N ∈ {2, 4, 6} small boxes |
-//! | `door-almost-closed-N` | the same with a 1.05 m door (15 cm each side of the 0.745 m wide Hunter) |
+//! | `door-almost-closed-N` | the same with a 0.98 m door (11.75 cm each side of the 0.745 m wide Hunter) |
 
 use serde::Serialize;
 use serp_core::ase::FailureThresholds;
@@ -30,7 +30,7 @@ const DOOR_DEPTH: f64 = 0.2;
 /// Table III's open and almost-closed door widths [m].
 pub const DOOR_OPEN: f64 = 1.6;
 /// See [`DOOR_OPEN`].
-pub const DOOR_ALMOST_CLOSED: f64 = 1.05;
+pub const DOOR_ALMOST_CLOSED: f64 = 0.98;
 
 /// Table III's extra obstacle counts.
 pub const EXTRA_OBSTACLES: [usize; 3] = [2, 4, 6];
