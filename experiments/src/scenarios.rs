@@ -5,8 +5,8 @@
 //! | name | world |
 //! |---|---|
 //! | `door` | 2.5 m corridor, a wall across at x = 3 m with a 1.1 m door whose centre is 0.2 m off the path |
-//! | `box` | 2.5 m corridor, a 0.8 m deep box from the lower wall to 5 cm past the path, leaving 1.2 m above it |
-//! | `room` | a 4 m wide room with five 0.4 m boxes scattered across the path |
+//! | `box` | 2.5 m corridor, a 0.8 m long box from the lower wall to 0.5 m short of the path (13 cm from the Hunter's side), leaving 1.75 m above it |
+//! | `room` | a 4 m wide room with five 0.4 m boxes scattered on both sides of the path, the nearest 13 cm from the Hunter's side |
 //! | `door-open-N` | Table III: 2.5 m corridor, a centred 1.6 m door at x = 3 m, N ∈ {2, 4, 6} small boxes |
 //! | `door-almost-closed-N` | the same with a 0.98 m door (11.75 cm each side of the 0.745 m wide Hunter) |
 
@@ -148,7 +148,7 @@ pub fn door() -> Named {
 /// The box scenario of Table II.
 pub fn boxed() -> Named {
     let mut w = corridor();
-    w.rect((2.5, -HALF_WIDTH), (3.3, 0.05));
+    w.rect((2.5, -HALF_WIDTH), (3.3, -0.5));
     course("box", &w)
 }
 
@@ -157,11 +157,11 @@ pub fn room() -> Named {
     let mut w = World::default();
     w.rect((-1.0, -2.0), (COURSE + 1.5, 2.0));
     for (x, y) in [
-        (1.8, 0.5),
-        (3.0, -0.55),
-        (4.2, 0.45),
-        (5.2, -0.6),
-        (3.1, 1.2),
+        (1.8, 0.75),
+        (3.0, -0.75),
+        (4.2, 0.7),
+        (5.2, -0.75),
+        (3.1, 1.5),
     ] {
         w.rect((x - 0.2, y - 0.2), (x + 0.2, y + 0.2));
     }
