@@ -14,6 +14,8 @@ pub struct Setup {
     pub armed: bool,
     /// `operator.fs_gcs_timeout` [s]; 0 switches the failsafe off.
     pub fs_gcs_timeout: f64,
+    /// TOML appended to the configuration (e.g. an `[mpc]` table).
+    pub extra: String,
 }
 
 impl Default for Setup {
@@ -22,6 +24,7 @@ impl Default for Setup {
             bus: None,
             armed: false,
             fs_gcs_timeout: 0.0,
+            extra: String::new(),
         }
     }
 }
@@ -136,11 +139,12 @@ fn config_text(setup: &Setup, ports: &[u16], socket: &Path) -> String {
             format!("fs_gcs_timeout = {}", setup.fs_gcs_timeout),
         ),
     ];
-    swaps.iter().fold(text, |text, (from, to)| {
+    let text = swaps.iter().fold(text, |text, (from, to)| {
         assert!(
             text.contains(from),
             "config/sim.toml no longer has `{from}`"
         );
         text.replace(from, to)
-    })
+    });
+    text + "\n" + &setup.extra
 }
