@@ -6,7 +6,7 @@
 //!
 //! | situation | P | loss weights |
 //! |---|---|---|
-//! | AD stalled (loss fell < 2 % over the AD epochs since the last IL) | reset to a distant point | kept |
+//! | AD stalled (loss fell < 2 % over the AD epochs since the last IL) *and* the last IL already applied this failure's rule | reset to a distant point | kept |
 //! | stationary, held back (clearance ≥ ½·d_max: the clearance reward outweighs progress) | η ↓, d_max ↓, p_v ↑ | γ ↓, β ↑, ω ↑ |
 //! | stationary, wedged (clearance < ½·d_max: tracking pulls into the obstruction) | q_s ↓, p_v ↓, η ↑ | α ↓, β ↓, γ ↑ |
 //! | collision or clearance below the minimum | η ↑, d_min ↑, q_s ↓ | γ ↑, α ↓ |
@@ -18,6 +18,11 @@
 //! is this MPC's NeuPAN-weight failure: with η = 10, d_max = 1 m the robot stops about d_max
 //! short of a gap because any clearance below d_max costs more reward than progress gains,
 //! and raising η there makes it worse.
+//!
+//! Rules come first: a failure's rule is a directed move that usually fixes it at once
+//! (experiments: IL-only succeeds in about two epochs), while a reset is a blind jump. The
+//! reset is kept for when the rule has been tried for this very failure and AD from there
+//! stalled again.
 //!
 //! The reset is the paper's "bad optima escape": among [`RESET_CANDIDATES`] points drawn
 //! within one step cap of P (a tiny xorshift, seeded by the epoch and the loss history, so
@@ -269,11 +274,23 @@ pub struct OfflineAdvisor;
 
 impl Advisor for OfflineAdvisor {
     fn advise(&self, ctx: &AdvisorContext) -> Result<Advice, AdvisorError> {
-        if let Some(drop) = ad_stalled(ctx) {
-            return Ok(reset(ctx, drop));
+        match ad_stalled(ctx) {
+            Some(drop) if rule_tried(ctx) => Ok(reset(ctx, drop)),
+            _ => Ok(rule(ctx)),
         }
-        Ok(rule(ctx))
     }
+}
+
+/// Start of the reason of a reset (how [`rule_tried`] tells resets from rules).
+const RESET_REASON: &str = "AD stalled";
+
+/// Whether the last IL epoch applied a rule (not a reset) for the failure at hand.
+fn rule_tried(ctx: &AdvisorContext) -> bool {
+    ctx.history
+        .iter()
+        .rev()
+        .find(|r| r.kind == EpochKind::Il)
+        .is_some_and(|r| r.failure == ctx.failure.kind && !r.reason.starts_with(RESET_REASON))
 }
 
 /// Relative loss decrease over the AD epochs since the last IL epoch (the current evaluation
@@ -383,8 +400,8 @@ fn reset(ctx: &AdvisorContext, drop: f64) -> Advice {
         params: best.1,
         weights: ctx.weights,
         reason: format!(
-            "AD stalled (loss fell {:.1} % since the last IL): reset q_s, p_v, eta to a \
-             distant point",
+            "{RESET_REASON} (loss fell {:.1} % since the last IL, whose rule did not help): \
+             reset q_s, p_v, eta to a distant point",
             100.0 * drop
         ),
     }
@@ -518,10 +535,31 @@ mod tests {
         assert!(missing.reason.contains("global replanning"));
     }
 
+    /// AD epochs with these losses after an IL epoch that applied the stationary rule.
+    fn after_rule(losses: &[f64]) -> Vec<EpochRecord> {
+        let mut history = ad_history(&[0.0]);
+        (history[0].kind, history[0].reason) = (EpochKind::Il, "stationary rule".into());
+        history.extend(ad_history(losses));
+        history
+    }
+
     #[test]
-    fn a_stalled_ad_run_resets_to_a_distant_point_reproducibly() {
+    fn a_stalled_ad_run_first_gets_the_rule() {
         let f = failure(FailureKind::Stationary, 0.8);
-        let history = ad_history(&[10.0, 9.95, 9.93, 9.92, 9.91]);
+        let stalled = ad_history(&[10.0, 9.95, 9.93, 9.92, 9.91]);
+        let a = OfflineAdvisor.advise(&context(&f, &stalled, 9.9)).unwrap();
+        assert_eq!(a, advise(FailureKind::Stationary, 0.8), "{}", a.reason);
+        // After a rule for another failure, too.
+        let mut other = after_rule(&[10.0, 9.95]);
+        other[0].failure = FailureKind::Collision;
+        let a = OfflineAdvisor.advise(&context(&f, &other, 9.9)).unwrap();
+        assert!(!a.reason.starts_with(RESET_REASON), "{}", a.reason);
+    }
+
+    #[test]
+    fn a_stalled_ad_run_after_its_rule_resets_to_a_distant_point_reproducibly() {
+        let f = failure(FailureKind::Stationary, 0.8);
+        let history = after_rule(&[10.0, 9.95, 9.93, 9.92, 9.91]);
         let ctx = context(&f, &history, 9.9);
         let a = OfflineAdvisor.advise(&ctx).unwrap();
         assert!(a.reason.contains("reset"), "{}", a.reason);
@@ -530,7 +568,7 @@ mod tests {
         let checked = validate_advice(&a, &ctx).unwrap();
         assert!(checked.adjustments.is_empty(), "{:?}", checked.adjustments);
         // A rising loss is a stall too; a falling one is not.
-        let rising = ad_history(&[10.0, 11.0]);
+        let rising = after_rule(&[10.0, 11.0]);
         assert!(
             OfflineAdvisor
                 .advise(&context(&f, &rising, 12.0))
@@ -538,7 +576,7 @@ mod tests {
                 .reason
                 .contains("reset")
         );
-        let falling = ad_history(&[10.0, 9.0]);
+        let falling = after_rule(&[10.0, 9.0]);
         let rule = OfflineAdvisor.advise(&context(&f, &falling, 8.0)).unwrap();
         assert!(!rule.reason.contains("reset"));
     }
