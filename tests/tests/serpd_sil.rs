@@ -84,12 +84,22 @@ impl Rig {
     }
 
     /// Waits for a STATUSTEXT containing `contains`; fails with every text seen so far.
+    /// Long waits are asked in slices shorter than [`Rig::ask`]'s reply timeout.
     fn expect_text(&mut self, contains: &str, timeout: f64) {
-        let reply = self.ask(json!({"op": "wait_text", "contains": contains, "timeout": timeout}));
-        assert_eq!(
-            reply["found"], true,
-            "no STATUSTEXT with {contains:?} within {timeout} s: {reply}"
-        );
+        let end = Instant::now() + Duration::from_secs_f64(timeout);
+        loop {
+            let left = end.saturating_duration_since(Instant::now()).as_secs_f64();
+            let slice = left.min(20.0);
+            let reply =
+                self.ask(json!({"op": "wait_text", "contains": contains, "timeout": slice}));
+            if reply["found"] == true {
+                return;
+            }
+            assert!(
+                slice < left,
+                "no STATUSTEXT with {contains:?} within {timeout} s: {reply}"
+            );
+        }
     }
 
     /// The next ground-truth line satisfying `want` within `limit`.
@@ -97,7 +107,12 @@ impl Rig {
         self.sim.wait_for(Duration::from_secs_f64(limit), want)
     }
 
-    /// The latest ground-truth line.
+    /// The most recent ground-truth line (skipping those not read yet).
+    fn latest(&self) -> Value {
+        self.sim.latest().unwrap_or_else(|| self.now())
+    }
+
+    /// The next ground-truth line.
     fn now(&self) -> Value {
         self.truth(1.0, |_| true)
             .expect("the simulator prints ground truth")
@@ -585,4 +600,63 @@ fn mavproxy_connects_and_fetches_the_parameter_table_at_once() {
     assert!(took < 6.0, "parameter fetch took {took:.2} s");
     let saved = std::fs::read_to_string(dir.join("mav.parm")).expect("MAVProxy saved mav.parm");
     assert!(saved.contains("MPC_ETA"), "{saved}");
+}
+
+/// NeuPAN's weights (η = 10, d_max = 1 m) hold the Hunter back about a metre before the
+/// corridor's box; a short stall window keeps the run short.
+const NEUPAN_WEIGHTS: &str = "[mpc]\neta = 10.0\nd_max = 1.0\n\n[mpc.ase]\nstall_time = 2.5\n";
+
+#[test]
+fn ase_repairs_weights_that_stall_the_robot_and_reaches_the_goal() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut rig = Rig::start(Setup {
+        armed: true,
+        extra: NEUPAN_WEIGHTS.into(),
+        ..Setup::default()
+    });
+    let before = rig.ask(json!({"op": "params"}));
+    assert_eq!(before["values"]["MPC_ETA"].as_f64(), Some(10.0));
+    assert!(rig.goal(16.0, 0.0));
+    rig.expect_text("failure: stationary", 40.0);
+    let stalled = rig.latest();
+    assert!(
+        x(&stalled) < 5.5,
+        "stalled before the box at x = 6: {stalled}"
+    );
+    rig.expect_text("ASE 0 AD", 5.0);
+    rig.expect_text("ASE verified", 150.0);
+    rig.expect_text("goal reached", 30.0);
+    let end = rig.latest();
+    assert!(x(&end) > 15.5, "{end}");
+    assert_eq!(end["errors"], 0, "{end}");
+
+    // The evolved values are live in PARAM and in the field dump with their history.
+    let after = rig.ask(json!({"op": "params"}));
+    let eta = after["values"]["MPC_ETA"].as_f64().unwrap_or(f64::NAN);
+    assert!(eta < 10.0, "η evolved down: {after}");
+    let (ok, text, err) = serpd(&rig.sil.config, &["params", "dump", "--format", "json"]);
+    assert!(ok, "{err}");
+    let dump: Value = serde_json::from_str(&text).expect("JSON dump");
+    let episode = &dump["ase_history"][0];
+    assert_eq!(episode["end"], "verified", "{episode}");
+    let epochs = episode["epochs"].as_array().expect("epochs");
+    assert!(epochs.iter().any(|e| e["kind"] == "il"), "{episode}");
+    assert_eq!(epochs.last().unwrap()["outcome"], "verified");
+    let ms: Vec<f64> = epochs
+        .iter()
+        .filter_map(|e| e["compute_ms"].as_f64())
+        .collect();
+    assert_eq!(ms.len(), epochs.len());
+    println!(
+        "ASE: {} epochs, compute per epoch {:.2}–{:.2} ms, η {eta:.2}",
+        ms.len(),
+        ms.iter().copied().fold(f64::INFINITY, f64::min),
+        ms.iter().copied().fold(0.0, f64::max)
+    );
+    let last = epochs.last().unwrap()["params"]["eta"].as_f64();
+    assert_eq!(
+        last.map(|v| v as f32),
+        Some(eta as f32),
+        "PARAM shows the verified P"
+    );
 }
