@@ -15,9 +15,13 @@
 
 mod error;
 mod hash;
+#[cfg(feature = "minilm")]
+mod minilm;
 
 pub use error::EmbedError;
 pub use hash::HashEmbedder;
+#[cfg(feature = "minilm")]
+pub use minilm::{MODEL_FILES, MiniLm, default_model_dir};
 
 /// Turns text into a fixed-length, L2-normalised vector.
 ///

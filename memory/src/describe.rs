@@ -4,10 +4,25 @@
 //! parameters — how much room there is and how fast the robot goes — in a fixed template
 //! with rounded numbers: similar scenes give identical or near-identical captions, e.g.
 //! `corridor 2.4 m wide; narrowest gap ahead 1.2 m at 3.1 m; clutter 0.8 points/m² within
-//! 4 m; nearest obstacle 0.6 m left; speed 0.9 m/s`.
+//! 4 m; nearest obstacle 0.6 m left; speed 0.9 m/s`. Words relative to the footprint
+//! ("narrow corridor", "tight gap", "blocked ahead") and to the speed ("slow", "fast") say
+//! the same in the form embedders read best.
 
 use std::f64::consts::PI;
 use std::fmt;
+
+/// A corridor narrower than this many footprint widths is called "narrow": the words
+/// matter to embedders, which read numbers poorly (MiniLM scores captions that differ only
+/// in their numbers ≈ 0.98 alike).
+const NARROW: f64 = 2.5;
+/// A corridor wider than this many footprint widths is called "wide".
+const WIDE: f64 = 5.0;
+/// A gap leaving less than this fraction of the footprint width spare is called "tight".
+const TIGHT: f64 = 0.5;
+/// Below this speed [m/s] the caption says "slow".
+const SLOW: f64 = 0.5;
+/// Above this speed [m/s] the caption says "fast".
+const FAST: f64 = 1.2;
 
 /// Settings of the scene measurements. All lengths in metres.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -16,8 +31,8 @@ pub struct SceneDescriber {
     pub range: f64,
     /// Points with |x| within this of the robot measure the corridor width [m].
     pub corridor_window: f64,
-    /// Lateral half-width of the band ahead searched for gaps [m]; a gap wider than twice
-    /// this reads as open.
+    /// Lateral half-width of the band ahead searched for gaps [m], where no wall beside the
+    /// robot narrows it; a passage that wide on both sides reads as open.
     pub lateral_half_span: f64,
     /// Length of the forward bins in which gaps are measured [m].
     pub bin_length: f64,
@@ -96,7 +111,7 @@ impl SceneDescriber {
         SceneSummary {
             side_clearance: (left.map(length), right.map(length)),
             narrowest_gap: self
-                .narrowest_gap(&near)
+                .narrowest_gap(&near, left, right)
                 .map(|(w, d)| (length(w), length(d))),
             footprint_width: length(footprint_width.max(0.0)),
             clutter: round_to(
@@ -117,12 +132,25 @@ impl SceneDescriber {
     /// (width, distance) of the narrowest passage ahead: in each forward bin of points
     /// ahead within the lateral band, the widest free interval across (band edges count as
     /// walls) and the distance of the points bounding it; the bin where that interval is
-    /// smallest.
-    fn narrowest_gap(&self, near: &[[f64; 2]]) -> Option<(f64, f64)> {
+    /// smallest. Walls beside the robot (`left`, `right` clearances) narrow the band: the
+    /// lidar sees nothing behind them, which must not read as room.
+    fn narrowest_gap(
+        &self,
+        near: &[[f64; 2]],
+        left: Option<f64>,
+        right: Option<f64>,
+    ) -> Option<(f64, f64)> {
         let half = self.lateral_half_span;
+        let (lo, hi) = (
+            -right.unwrap_or(half).min(half),
+            left.unwrap_or(half).min(half),
+        );
         let bins = (self.range / self.bin_length).ceil().max(1.0) as usize;
         let mut binned: Vec<Vec<[f64; 2]>> = vec![Vec::new(); bins];
-        for p in near.iter().filter(|p| p[0] > 0.0 && p[1].abs() <= half) {
+        for p in near
+            .iter()
+            .filter(|p| p[0] > 0.0 && (lo..=hi).contains(&p[1]))
+        {
             binned[((p[0] / self.bin_length) as usize).min(bins - 1)].push(*p);
         }
         binned
@@ -131,9 +159,9 @@ impl SceneDescriber {
             .filter_map(|bin| {
                 bin.sort_by(|a, b| a[1].total_cmp(&b[1]));
                 // Band edges as points without a distance (x = ∞).
-                let edges = std::iter::once([f64::INFINITY, -half])
+                let edges = std::iter::once([f64::INFINITY, lo])
                     .chain(bin.iter().copied())
-                    .chain([[f64::INFINITY, half]]);
+                    .chain([[f64::INFINITY, hi]]);
                 edges
                     .clone()
                     .zip(edges.skip(1))
@@ -147,7 +175,17 @@ impl SceneDescriber {
 impl fmt::Display for SceneSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.side_clearance {
-            (Some(l), Some(r)) => write!(f, "corridor {} m wide", num(l + r))?,
+            (Some(l), Some(r)) => {
+                let width = l + r;
+                let kind = if width < NARROW * self.footprint_width {
+                    "narrow corridor"
+                } else if width > WIDE * self.footprint_width {
+                    "wide corridor"
+                } else {
+                    "corridor"
+                };
+                write!(f, "{kind} {} m wide", num(width))?
+            }
             (Some(l), None) => write!(f, "wall {} m left, open right", num(l))?,
             (None, Some(r)) => write!(f, "wall {} m right, open left", num(r))?,
             (None, None) => write!(f, "open on both sides")?,
@@ -160,7 +198,11 @@ impl fmt::Display for SceneSummary {
                 num(w),
                 num(self.footprint_width)
             )?,
-            Some((w, d)) => write!(f, "; narrowest gap ahead {} m at {} m", num(w), num(d))?,
+            Some((w, d)) => {
+                let tight = w - self.footprint_width < TIGHT * self.footprint_width;
+                let kind = if tight { "tight" } else { "narrowest" };
+                write!(f, "; {kind} gap ahead {} m at {} m", num(w), num(d))?
+            }
             None => write!(f, "; clear ahead")?,
         }
         let range = num(self.range);
@@ -174,6 +216,8 @@ impl fmt::Display for SceneSummary {
             None => write!(f, "; no obstacle within {range} m")?,
         }
         match self.speed {
+            Some(v) if v.abs() < SLOW => write!(f, "; slow speed {} m/s", num(v)),
+            Some(v) if v.abs() > FAST => write!(f, "; fast speed {} m/s", num(v)),
             Some(v) => write!(f, "; speed {} m/s", num(v)),
             None => write!(f, "; speed unknown"),
         }
@@ -311,6 +355,25 @@ mod tests {
         assert_eq!(
             d.describe(&jitter, 0.6, 0.91),
             d.describe(&walls, 0.6, 0.88)
+        );
+    }
+
+    #[test]
+    fn words_say_narrow_wide_tight_slow_and_fast() {
+        let d = SceneDescriber::default();
+        let mut pts = corridor(0.6, 0.6);
+        pts.extend(line([2.0, 0.4], [2.0, 0.6]));
+        pts.extend(line([2.0, -0.6], [2.0, -0.4]));
+        let caption = d.describe(&pts, 0.6, 0.3);
+        assert!(
+            caption.starts_with("narrow corridor 1.2 m wide; tight gap ahead 0.8 m at 2 m;"),
+            "{caption}"
+        );
+        assert!(caption.ends_with("; slow speed 0.3 m/s"), "{caption}");
+        let wide = d.describe(&corridor(1.6, 1.6), 0.6, 1.5);
+        assert!(
+            wide.starts_with("wide corridor 3.2 m wide;") && wide.ends_with("; fast speed 1.5 m/s"),
+            "{wide}"
         );
     }
 

@@ -32,10 +32,14 @@ pub struct Match<'a> {
 /// How [`Store::initial_params`] decides.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RecallConfig {
-    /// Least cosine similarity for a match to be used. Depends on the embedder: captions
-    /// of the [`SceneDescriber`](crate::SceneDescriber) share their template words, so
-    /// even different scenes score fairly high; 0.9 separates a changed width or gap from
-    /// a repeated scene for both the hash embedder and MiniLM.
+    /// Least cosine similarity for a match to be used: it rejects a memory of unrelated
+    /// scenes, while the ranking picks among related ones. Captions of the
+    /// [`SceneDescriber`](crate::SceneDescriber) share their template, so different kinds
+    /// of scene still score high and margins are small. Measured (`tests/recall.rs`, a scene
+    /// seen again with 0.1 m / 0.1 m/s changes): the hash embedder gives its own scene
+    /// 0.87–0.95 against ≤ 0.85 for other scene kinds, MiniLM 0.990–0.998 against ≤ 0.98;
+    /// unrelated text scores far lower with both. The default 0.8 keeps related scenes
+    /// for both.
     pub min_similarity: f32,
     /// How many nearest verified entries to report with the chosen one (≥ 1).
     pub k: usize,
@@ -44,7 +48,7 @@ pub struct RecallConfig {
 impl Default for RecallConfig {
     fn default() -> Self {
         RecallConfig {
-            min_similarity: 0.9,
+            min_similarity: 0.8,
             k: 3,
         }
     }
