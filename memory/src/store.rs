@@ -300,3 +300,40 @@ fn sync_parent(path: &Path) -> io::Result<()> {
     };
     File::open(dir)?.sync_all()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_intact_record_that_does_not_decode_is_skipped_and_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("memory.serp");
+        let unknown = frame::encode(b"{\"from\": \"a newer serp\"}");
+        std::fs::write(&path, &unknown).unwrap();
+        let mut store = Store::open(&path).unwrap();
+        assert!(store.entries().is_empty());
+        let damage = [Damage {
+            kind: DamageKind::Undecodable,
+            start: 0,
+            end: unknown.len() as u64,
+        }];
+        assert_eq!(store.damage(), damage);
+        let entry: Entry = serde_json::from_str(ENTRY).unwrap();
+        store.append(entry.clone()).unwrap();
+        drop(store);
+        // Not cut off: the record is intact, a newer build may read it.
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[..unknown.len()], &unknown[..]);
+        let store = Store::open(&path).unwrap();
+        assert_eq!(store.entries(), [entry]);
+        assert_eq!(store.damage(), damage);
+    }
+
+    /// An entry as JSON.
+    const ENTRY: &str = r#"{"time_unix_s": 1, "robot_id": "r", "pose": {"x": 0, "y": 0, "theta": 0},
+        "caption": "open", "params": {"q_s": 1, "p_v": 1, "eta": 1, "d_max": 1, "d_min": 0.1},
+        "loss_weights": {"alpha": 1, "beta": 1, "gamma": 1, "omega": 1},
+        "outcome": {"result": "verified", "epochs": 0}, "source": "memorize",
+        "embedding": {"embedder": "e", "dim": 1, "vector": [1.0]}}"#;
+}
