@@ -24,6 +24,11 @@ const SLOW: f64 = 0.5;
 /// Above this speed [m/s] the caption says "fast".
 const FAST: f64 = 1.2;
 
+/// Shortest forward bin used, whatever [`SceneDescriber::bin_length`] says [m].
+const MIN_BIN: f64 = 0.01;
+/// Most forward bins used, whatever the range and bin length say.
+const MAX_BINS: f64 = 10_000.0;
+
 /// Settings of the scene measurements. All lengths in metres.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SceneDescriber {
@@ -145,13 +150,15 @@ impl SceneDescriber {
             -right.unwrap_or(half).min(half),
             left.unwrap_or(half).min(half),
         );
-        let bins = (self.range / self.bin_length).ceil().max(1.0) as usize;
+        // Guard settings from config: no zero-length bins, no absurd bin counts.
+        let bin_length = self.bin_length.max(MIN_BIN);
+        let bins = (self.range / bin_length).ceil().clamp(1.0, MAX_BINS) as usize;
         let mut binned: Vec<Vec<[f64; 2]>> = vec![Vec::new(); bins];
         for p in near
             .iter()
             .filter(|p| p[0] > 0.0 && (lo..=hi).contains(&p[1]))
         {
-            binned[((p[0] / self.bin_length) as usize).min(bins - 1)].push(*p);
+            binned[((p[0] / bin_length) as usize).min(bins - 1)].push(*p);
         }
         binned
             .iter_mut()
@@ -375,6 +382,17 @@ mod tests {
             wide.starts_with("wide corridor 3.2 m wide;") && wide.ends_with("; fast speed 1.5 m/s"),
             "{wide}"
         );
+    }
+
+    #[test]
+    fn bad_settings_do_not_panic() {
+        let d = SceneDescriber {
+            bin_length: 0.0,
+            range: 1e12,
+            ..SceneDescriber::default()
+        };
+        let caption = d.describe(&corridor(1.0, 1.0), 0.6, 0.5);
+        assert!(caption.starts_with("corridor 2 m wide;"), "{caption}");
     }
 
     #[test]
