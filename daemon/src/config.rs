@@ -569,14 +569,23 @@ mod tests {
                       base_url = \"http://127.0.0.1:9/v1\"\nmodel = \"qwen-vl\"\n\n[log]";
         let config = Config::parse(&text.replacen("[log]", openai, 1), "h.toml").unwrap();
         let server = config.ase.openai.as_ref().unwrap();
-        assert_eq!((server.model.as_str(), config.ase.vision), ("qwen-vl", true));
-        assert_eq!(Config::parse(&config.to_toml(), "effective").unwrap(), config);
+        assert_eq!(
+            (server.model.as_str(), config.ase.vision),
+            ("qwen-vl", true)
+        );
+        assert_eq!(
+            Config::parse(&config.to_toml(), "effective").unwrap(),
+            config
+        );
         let e = error("[log]", "[ase]\nadvisor = \"openai\"\n\n[log]");
         assert_eq!(e.field, "ase.advisor", "{e}");
         let e = error("[log]", "[ase]\nvision = true\n\n[log]");
         assert_eq!(e.field, "ase.vision", "{e}");
         let bad_url = openai.replace("http://127.0.0.1:9/v1", "ftp://x");
         let e = error("[log]", &bad_url);
-        assert!(e.field == "ase.openai" && e.message.contains("ftp://x"), "{e}");
+        assert!(
+            e.field == "ase.openai" && e.message.contains("ftp://x"),
+            "{e}"
+        );
     }
 }
