@@ -128,6 +128,8 @@ pub type BoxedAdvisor = Box<dyn Advisor + Send>;
 
 /// An epoch to compute.
 struct Job {
+    /// The episode it belongs to.
+    episode: u64,
     ase: Ase,
     failure: Failure,
     evaluation: LossGradient,
@@ -135,6 +137,7 @@ struct Job {
 
 /// A computed epoch.
 struct Done {
+    episode: u64,
     ase: Ase,
     epoch: Result<Epoch, AseError>,
     step: Duration,
@@ -178,6 +181,7 @@ fn run_epoch(mut job: Job, advisor: &dyn Advisor) -> Done {
     let epoch = job.ase.next(&input, &timed);
     let advisor = timed.spent.get();
     Done {
+        episode: job.episode,
         ase: job.ase,
         epoch,
         step: began.elapsed().saturating_sub(advisor),
@@ -213,6 +217,8 @@ pub enum Verdict {
 
 /// An episode in progress.
 struct Episode {
+    /// Tells its epochs from those of an abandoned episode still on the ASE thread.
+    id: u64,
     /// The loop, `None` while the ASE thread has it.
     ase: Option<Ase>,
     /// Evaluation time of the pending epoch.
@@ -226,6 +232,7 @@ pub struct Recovery {
     sensitivity: Sensitivity,
     worker: Worker,
     episode: Option<Episode>,
+    episodes: u64,
     origin: Instant,
 }
 
@@ -241,6 +248,7 @@ impl Recovery {
             sensitivity: Sensitivity::new(mpc),
             worker,
             episode: None,
+            episodes: 0,
             origin: Instant::now(),
         })
     }
@@ -283,7 +291,9 @@ impl Recovery {
         if episode.ase.is_some() {
             return Verdict::Drive;
         }
-        let Ok(done) = self.worker.done.try_recv() else {
+        // An abandoned episode's epoch may still arrive: it is dropped.
+        let id = episode.id;
+        let Some(done) = self.worker.done.try_iter().find(|d| d.episode == id) else {
             return Verdict::Hold;
         };
         let evaluate = episode.evaluate;
@@ -369,6 +379,7 @@ impl Recovery {
         };
         episode.evaluate = began.elapsed();
         let job = Job {
+            episode: episode.id,
             ase,
             failure,
             evaluation,
@@ -382,7 +393,7 @@ impl Recovery {
 
     /// A new episode starting from the parameters in force.
     fn open(
-        &self,
+        &mut self,
         shared: &Shared,
         failure: &Failure,
         mpc: &Mpc,
@@ -400,7 +411,9 @@ impl Recovery {
             epochs: Vec::new(),
             end: EpisodeEnd::Running,
         });
+        self.episodes += 1;
         Ok(Episode {
+            id: self.episodes,
             ase: Some(ase),
             evaluate: Duration::ZERO,
             p0,
@@ -494,4 +507,114 @@ fn sync_history(shared: &Shared, ase: &Ase, end: EpisodeEnd) {
 fn restore(p: &mut PlannerParams, p0: &PlannerParams) -> Result<(), ParamError> {
     *p = Tunables::of(p0).apply(p)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::events::Events;
+    use nalgebra::Vector2;
+    use serp_core::ase::OfflineAdvisor;
+    use serp_core::kinematics::Control;
+    use serp_core::mpc::{RefPoint, StepInput};
+    use serp_core::vehicle::VehicleProfile;
+
+    const GOAL: Goal = Goal {
+        x: 5.0,
+        y: 0.0,
+        yaw: None,
+    };
+
+    /// An MPC solved once for a robot at the origin heading to `GOAL`.
+    fn solved_mpc(params: PlannerParams) -> Mpc {
+        let robot = VehicleProfile::hunter2().robot_model().unwrap();
+        let mut mpc = Mpc::new(robot, params).unwrap();
+        let reference: Vec<RefPoint> = (1..=params.horizon)
+            .map(|h| RefPoint {
+                pose: Pose::new(0.1 * h as f64, 0.0, 0.0),
+                v: 0.5,
+            })
+            .collect();
+        let obstacles = [Vector2::new(1.5, 0.0)];
+        let input = StepInput {
+            pose: Pose::default(),
+            last_control: Control::default(),
+            reference: &reference,
+            obstacles: &obstacles,
+        };
+        mpc.step(&input).unwrap();
+        mpc
+    }
+
+    /// Stands still at the origin until the detector reports a stall (the hold it asks for).
+    fn stall(recovery: &mut Recovery, shared: &Shared, mpc: &mut Mpc, from: f64) -> f64 {
+        let mut t = from;
+        loop {
+            let sample = Sample {
+                time: t,
+                pose: Pose::default(),
+                speed: 0.0,
+                command: Control::default(),
+                clearance: f64::INFINITY,
+                obstacles: &[],
+                goal_distance: Some(5.0),
+                target_seen: None,
+                loss: None,
+            };
+            if recovery.observe(shared, &sample, mpc, GOAL) == Verdict::Hold {
+                return t;
+            }
+            t += 0.1;
+            assert!(t < from + 60.0, "no stall reported");
+        }
+    }
+
+    /// Polls until the pending epoch is back.
+    fn collect(recovery: &mut Recovery, shared: &Shared) -> Verdict {
+        for _ in 0..1000 {
+            match recovery.poll(shared) {
+                Verdict::Hold => std::thread::sleep(Duration::from_millis(2)),
+                v => return v,
+            }
+        }
+        panic!("the epoch never came back");
+    }
+
+    #[test]
+    fn an_abandoned_episode_never_feeds_its_epoch_to_the_next() {
+        let (events, _rx) = Events::new(64);
+        let first = PlannerParams::default();
+        let shared = Shared::new("t".into(), 0, first, true, events);
+        let mut mpc = solved_mpc(first);
+        let mut recovery = Recovery::new(&mpc, Box::new(OfflineAdvisor)).unwrap();
+        recovery.restart(&shared, &first);
+        let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
+        // A kill while the epoch is out: abandoned; its result stays queued on the channel.
+        recovery.restart(&shared, &first);
+        std::thread::sleep(Duration::from_millis(50));
+        let mut second = first;
+        second.eta = 3.0;
+        shared
+            .params
+            .update(|p| p.set(serp_core::params::ParamId::Eta, 3.0))
+            .unwrap();
+        let mut mpc = solved_mpc(second);
+        recovery.restart(&shared, &second);
+        stall(&mut recovery, &shared, &mut mpc, t + 1.0);
+        assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
+        let episodes = shared.ase.episodes();
+        assert_eq!(episodes.len(), 2);
+        assert_eq!(episodes[0].end, EpisodeEnd::Abandoned);
+        assert_eq!(episodes[1].initial.eta, 3.0);
+        let epoch = &episodes[1].epochs[0].record;
+        assert_eq!(epoch.k, 0);
+        // The AD step started from the second episode's η = 3 (the first one's was 1).
+        assert_eq!(shared.params.get().eta, epoch.params.eta);
+        assert!(
+            (epoch.params.eta / 3.0 - 1.0).abs() < 0.5,
+            "{:?}",
+            epoch.params
+        );
+        assert!(episodes[1].epochs[0].compute_ms > 0.0);
+    }
 }
