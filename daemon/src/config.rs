@@ -47,6 +47,7 @@
 //! [ase]                             # local replanning; thresholds and epochs: [mpc.ase]
 //! advisor = "offline"               # IL advisor: "offline" (rules) or "openai"
 //! vision = false                    # openai: attach a PNG of the local map (VLMs)
+//! # memory = "/var/lib/serpd/params.mem"   # parameter memory (recall P where it worked); off if unset
 //! [ase.openai]                      # any OpenAI-compatible server (vLLM, Ollama, …)
 //! base_url = "http://127.0.0.1:8000/v1"
 //! model = "gpt-4o-mini"
@@ -206,6 +207,8 @@ pub struct AseConfig {
     pub vision: bool,
     /// The server, with `advisor = "openai"`.
     pub openai: Option<OpenAiSettings>,
+    /// The parameter memory's file (created if missing); none: no memory.
+    pub memory: Option<PathBuf>,
 }
 
 /// Which advisor.
@@ -565,10 +568,15 @@ mod tests {
         let (text, _) = profile("hunter2.toml");
         let config = Config::parse(&text, "h.toml").unwrap();
         assert_eq!(config.ase.advisor, AdvisorKind::Offline);
-        let openai = "[ase]\nadvisor = \"openai\"\nvision = true\n[ase.openai]\n\
+        let openai = "[ase]\nadvisor = \"openai\"\nvision = true\nmemory = \"/var/lib/p.mem\"\n\
+                      [ase.openai]\n\
                       base_url = \"http://127.0.0.1:9/v1\"\nmodel = \"qwen-vl\"\n\n[log]";
         let config = Config::parse(&text.replacen("[log]", openai, 1), "h.toml").unwrap();
         let server = config.ase.openai.as_ref().unwrap();
+        assert_eq!(
+            config.ase.memory.as_deref(),
+            Some(Path::new("/var/lib/p.mem"))
+        );
         assert_eq!(
             (server.model.as_str(), config.ase.vision),
             ("qwen-vl", true)

@@ -9,6 +9,7 @@ use crate::control_socket;
 use crate::events::{Events, Severity};
 use crate::navigator::Navigator;
 use crate::operator::{self, Identity, Link, LinkConfig};
+use crate::param_memory::ParamMemory;
 use crate::perception_feed;
 use crate::recovery::BoxedAdvisor;
 use crate::safety::StopReason;
@@ -97,13 +98,20 @@ impl Daemon {
             events,
         ));
         let advisor = advisor(&config, &robot)?;
+        let memory = match &config.ase.memory {
+            Some(path) => Some(
+                ParamMemory::open(path, &config.robot_id)
+                    .map_err(|e| RunError::Setup(format!("ase.memory: {e}")))?,
+            ),
+            None => None,
+        };
         let control = ControlLoop::new(
             shared.clone(),
             base.clone(),
             robot,
             config.control,
             config.perception.clone(),
-            advisor,
+            (advisor, memory),
         )
         .map_err(RunError::Setup)?;
         let navigator = Navigator::new(

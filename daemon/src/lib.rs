@@ -14,6 +14,7 @@ pub mod dump;
 pub mod events;
 pub mod navigator;
 pub mod operator;
+pub mod param_memory;
 pub mod param_protocol;
 pub mod perception_feed;
 pub mod recovery;

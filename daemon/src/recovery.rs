@@ -25,9 +25,16 @@
 //!
 //! Every failure and epoch is reported as a STATUSTEXT and recorded in the [`AseLog`], which
 //! the control socket serves and field dumps carry (`ase_history`).
+//!
+//! With a [`ParamMemory`], the scene at the first failure is captioned; if a similar scene
+//! was remembered, the first retry uses the parameters verified there (no epoch), and the
+//! epochs start from them if that fails too. A verified episode is remembered with its
+//! scene.
 
 use crate::events::Severity;
+use crate::param_memory::{ParamMemory, Scene};
 use crate::state::{Goal, Shared, lock};
+use nalgebra::Vector2;
 use serde::Serialize;
 use serp_core::ase::failure::Sample;
 use serp_core::ase::{
@@ -87,6 +94,10 @@ pub struct EpisodeReport {
     pub goal: Goal,
     /// The failure that started it, in words.
     pub failure: String,
+    /// The scene caption at the first failure (with a parameter memory).
+    pub scene: Option<String>,
+    /// Parameters recalled from the memory for that scene, and the similarity.
+    pub recalled: Option<(Tunables, f32)>,
     /// P⁽⁰⁾.
     pub initial: Tunables,
     /// The epochs, oldest first.
@@ -224,6 +235,8 @@ struct Episode {
     /// Evaluation time of the pending epoch.
     evaluate: Duration,
     p0: PlannerParams,
+    /// The captioned scene of the first failure (with a memory).
+    scene: Option<Scene>,
 }
 
 /// The daemon's local replanning: failure detection, epochs, retries.
@@ -234,11 +247,19 @@ pub struct Recovery {
     episode: Option<Episode>,
     episodes: u64,
     origin: Instant,
+    memory: Option<ParamMemory>,
+    /// Robot width for scene captions [m].
+    width: f64,
 }
 
 impl Recovery {
-    /// Recovery for `mpc`'s problem size with `params`' thresholds; epochs ask `advisor`.
-    pub fn new(mpc: &Mpc, advisor: BoxedAdvisor) -> Result<Self, String> {
+    /// Recovery for `mpc`'s problem size with `params`' thresholds; epochs ask `advisor`;
+    /// verified parameters are remembered in, and recalled from, `memory`.
+    pub fn new(
+        mpc: &Mpc,
+        advisor: BoxedAdvisor,
+        memory: Option<ParamMemory>,
+    ) -> Result<Self, String> {
         let thresholds = FailureThresholds::from(&mpc.params().ase);
         let detector = FailureDetector::new(thresholds, HISTORY_TICKS)
             .map_err(|e| format!("ASE thresholds: {e}"))?;
@@ -250,6 +271,8 @@ impl Recovery {
             episode: None,
             episodes: 0,
             origin: Instant::now(),
+            memory,
+            width: footprint_width(mpc),
         })
     }
 
@@ -326,7 +349,7 @@ impl Recovery {
             Severity::Warning,
             format_args!("failure: {}", failure.summary()),
         );
-        self.start_epoch(shared, failure, mpc, goal)
+        self.start_epoch(shared, (failure, sample), mpc, goal)
     }
 
     /// The goal was reached: a running episode is verified.
@@ -337,20 +360,32 @@ impl Recovery {
         let Some(ase) = episode.ase.as_mut() else {
             return; // cannot happen: the loop holds while an epoch is out
         };
-        if let Ok(Status::Verified(p)) = ase.record(Outcome::Verified) {
-            let k = ase.history().len();
-            sync_history(shared, ase, EpisodeEnd::Verified);
-            shared.events.emit(
-                Severity::Info,
-                format_args!("ASE verified after {k} epochs: eta {:.2}", p.eta),
-            );
+        let verified = if ase.history().is_empty() {
+            Some(*ase.params()) // the recalled parameters, without an epoch
+        } else {
+            match ase.record(Outcome::Verified) {
+                Ok(Status::Verified(p)) => Some(p),
+                _ => None,
+            }
+        };
+        let Some(p) = verified else {
+            return;
+        };
+        let k = ase.history().len();
+        sync_history(shared, ase, EpisodeEnd::Verified);
+        shared.events.emit(
+            Severity::Info,
+            format_args!("ASE verified after {k} epochs: eta {:.2}", p.eta),
+        );
+        if let (Some(memory), Some(scene)) = (&self.memory, &episode.scene) {
+            memory.remember(scene, p, *ase.weights(), k);
         }
     }
 
     fn start_epoch(
         &mut self,
         shared: &Shared,
-        failure: Failure,
+        (failure, sample): (Failure, &Sample),
         mpc: &mut Mpc,
         goal: Goal,
     ) -> Verdict {
@@ -364,6 +399,14 @@ impl Recovery {
                 Err(e) => return self.fail(shared, e),
             },
         };
+        let fresh = episode.ase.as_ref().is_some_and(|a| a.history().is_empty());
+        if episode.scene.is_none() && fresh {
+            let (world, speed) = (sample.obstacles, sample.speed);
+            if let Some(verdict) = self.recall(shared, &mut episode, world, speed) {
+                self.episode = Some(episode);
+                return verdict;
+            }
+        }
         let began = Instant::now();
         let Some(ase) = episode.ase.take() else {
             return Verdict::Hold;
@@ -407,6 +450,8 @@ impl Recovery {
             started: crate::dump::rfc3339(SystemTime::now()),
             goal,
             failure: failure.summary(),
+            scene: None,
+            recalled: None,
             initial: Tunables::of(&p0),
             epochs: Vec::new(),
             end: EpisodeEnd::Running,
@@ -417,6 +462,7 @@ impl Recovery {
             ase: Some(ase),
             evaluate: Duration::ZERO,
             p0,
+            scene: None,
         })
     }
 
@@ -428,6 +474,9 @@ impl Recovery {
         failure: &Failure,
     ) -> Option<()> {
         let ase = episode.ase.as_mut()?;
+        if ase.history().is_empty() {
+            return Some(()); // the recalled parameters failed: epochs start from them
+        }
         let status = ase.record(Outcome::Failed(failure.kind)).ok()?;
         sync_history(shared, ase, EpisodeEnd::Running);
         (status == Status::Failed).then_some(())
@@ -493,6 +542,70 @@ impl Recovery {
     }
 }
 
+impl Recovery {
+    /// Captions the scene of the episode's first failure; if the memory holds a similar
+    /// scene with other verified parameters, retries with those first (`Some(Drive)`).
+    fn recall(
+        &mut self,
+        shared: &Shared,
+        episode: &mut Episode,
+        world: &[Vector2<f64>],
+        speed: f64,
+    ) -> Option<Verdict> {
+        let memory = self.memory.as_ref()?;
+        let pose = self.detector.failure()?.context.tick.pose;
+        let scene = match memory.scene(pose, world, self.width, speed) {
+            Ok(scene) => scene,
+            Err(e) => {
+                shared
+                    .events
+                    .emit(Severity::Warning, format_args!("memory: no caption: {e}"));
+                return None;
+            }
+        };
+        let caption = scene.caption.clone();
+        let recalled = memory.recall(&scene);
+        episode.scene = Some(scene);
+        shared.ase.update(|e| e.scene = Some(caption));
+        let r = recalled?;
+        let current = episode.ase.as_ref().map(|a| *a.params())?;
+        if r.params == current {
+            return None; // what is remembered is what just failed
+        }
+        let settings = AseSettings::from(&episode.p0.ase);
+        let weights = [r.weights, LossWeights::default()];
+        let ase = weights
+            .iter()
+            .find_map(|w| Ase::new(r.params, *w, settings).ok())?;
+        let applied = shared.params.update(|p| {
+            *p = r.params.apply(p)?;
+            Ok(())
+        });
+        if applied.is_err() {
+            return None;
+        }
+        episode.ase = Some(ase);
+        shared
+            .ase
+            .update(|e| e.recalled = Some((r.params, r.similarity)));
+        shared.events.emit(
+            Severity::Notice,
+            format_args!("ASE recall sim {:.2} e{:.2}", r.similarity, r.params.eta),
+        );
+        self.detector.begin(r.params);
+        Some(Verdict::Drive)
+    }
+}
+
+/// Width of the robot's footprint across its heading [m].
+fn footprint_width(mpc: &Mpc) -> f64 {
+    let ys = mpc.robot().footprint.vertices().iter().map(|v| v.y);
+    let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
+        (lo.min(y), hi.max(y))
+    });
+    if hi > lo { hi - lo } else { 0.0 }
+}
+
 /// Copies the outcomes core recorded into the log and sets how the episode stands.
 fn sync_history(shared: &Shared, ase: &Ase, end: EpisodeEnd) {
     shared.ase.update(|e| {
@@ -546,21 +659,26 @@ mod tests {
         mpc
     }
 
+    /// Standing still at the origin at time `t` [s], 5 m from the goal.
+    fn still(t: f64) -> Sample<'static> {
+        Sample {
+            time: t,
+            pose: Pose::default(),
+            speed: 0.0,
+            command: Control::default(),
+            clearance: f64::INFINITY,
+            obstacles: &[],
+            goal_distance: Some(5.0),
+            target_seen: None,
+            loss: None,
+        }
+    }
+
     /// Stands still at the origin until the detector reports a stall (the hold it asks for).
     fn stall(recovery: &mut Recovery, shared: &Shared, mpc: &mut Mpc, from: f64) -> f64 {
         let mut t = from;
         loop {
-            let sample = Sample {
-                time: t,
-                pose: Pose::default(),
-                speed: 0.0,
-                command: Control::default(),
-                clearance: f64::INFINITY,
-                obstacles: &[],
-                goal_distance: Some(5.0),
-                target_seen: None,
-                loss: None,
-            };
+            let sample = still(t);
             if recovery.observe(shared, &sample, mpc, GOAL) == Verdict::Hold {
                 return t;
             }
@@ -580,13 +698,79 @@ mod tests {
         panic!("the epoch never came back");
     }
 
+    /// The memory at `path`, once no one else holds it.
+    fn reopen(path: &std::path::Path) -> ParamMemory {
+        for _ in 0..500 {
+            if let Ok(m) = ParamMemory::open(path, "t") {
+                return m;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        panic!("the memory stayed locked");
+    }
+
+    #[test]
+    fn verified_parameters_are_remembered_and_recalled_in_the_same_scene() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("params.mem");
+        let (events, _rx) = Events::new(64);
+        let p0 = PlannerParams::default();
+        let shared = Shared::new("t".into(), 0, p0, true, events);
+        let mut mpc = solved_mpc(p0);
+        let memory = ParamMemory::open(&path, "t").unwrap();
+        let mut recovery = Recovery::new(&mpc, Box::new(OfflineAdvisor), Some(memory)).unwrap();
+        recovery.restart(&shared, &p0);
+        let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
+        assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
+        recovery.arrived(&shared);
+        let verified = Tunables::of(&shared.params.get());
+        assert_ne!(verified, Tunables::of(&p0));
+        assert!(shared.ase.episodes()[0].scene.is_some());
+        drop(recovery);
+
+        // Restarted with P⁽⁰⁾ again: the same stall retries with the remembered P at once.
+        let memory = reopen(&path);
+        assert_eq!(memory.len(), 1);
+        shared
+            .params
+            .update(|p| {
+                *p = p0;
+                Ok(())
+            })
+            .unwrap();
+        let mut recovery = Recovery::new(&mpc, Box::new(OfflineAdvisor), Some(memory)).unwrap();
+        recovery.restart(&shared, &p0);
+        let mut t = t + 1.0;
+        let verdict = loop {
+            let sample = still(t);
+            match recovery.observe(&shared, &sample, &mut mpc, GOAL) {
+                Verdict::Drive if recovery.active() => break Verdict::Drive,
+                Verdict::Drive => t += 0.1,
+                other => break other,
+            }
+        };
+        assert_eq!(verdict, Verdict::Drive, "recalled: no epoch, no hold");
+        assert_eq!(Tunables::of(&shared.params.get()), verified);
+        let episode = shared.ase.episodes().pop().unwrap();
+        let (recalled, similarity) = episode.recalled.unwrap();
+        assert_eq!(recalled, verified);
+        assert!(similarity > 0.99, "{similarity}");
+        assert!(episode.epochs.is_empty());
+        // Reaching the goal verifies the recalled P without an epoch.
+        recovery.arrived(&shared);
+        assert_eq!(
+            shared.ase.episodes().pop().unwrap().end,
+            EpisodeEnd::Verified
+        );
+    }
+
     #[test]
     fn an_abandoned_episode_never_feeds_its_epoch_to_the_next() {
         let (events, _rx) = Events::new(64);
         let first = PlannerParams::default();
         let shared = Shared::new("t".into(), 0, first, true, events);
         let mut mpc = solved_mpc(first);
-        let mut recovery = Recovery::new(&mpc, Box::new(OfflineAdvisor)).unwrap();
+        let mut recovery = Recovery::new(&mpc, Box::new(OfflineAdvisor), None).unwrap();
         recovery.restart(&shared, &first);
         let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
         // A kill while the epoch is out: abandoned; its result stays queued on the channel.

@@ -59,7 +59,7 @@ async fn a_control_tick_allocates_only_clarabels_one_per_solve() {
         vehicle.robot_model().unwrap(),
         ControlConfig::default(),
         perception,
-        Box::new(OfflineAdvisor),
+        (Box::new(OfflineAdvisor), None),
     )
     .unwrap();
     let goal = Goal {
