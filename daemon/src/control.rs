@@ -17,8 +17,7 @@
 
 use crate::config::{ControlConfig, PerceptionConfig};
 use crate::events::Severity;
-use crate::param_memory::ParamMemory;
-use crate::recovery::{BoxedAdvisor, Recovery, Verdict};
+use crate::recovery::{AseParts, Recovery, Verdict};
 use crate::state::{ActiveGoal, HoldReason, Mode, NavKind, NavRequest, Shared, Status};
 use nalgebra::Vector2;
 use serp_core::ase::failure::Sample;
@@ -110,19 +109,19 @@ pub struct ControlLoop<B: Base> {
 }
 
 impl<B: Base> ControlLoop<B> {
-    /// A loop for `robot` with the shared state's current parameters; ASE epochs ask
-    /// `advisor` and use `memory` (see [`Recovery::new`]).
+    /// A loop for `robot` with the shared state's current parameters and local replanning
+    /// with `ase` (see [`Recovery::new`]).
     pub fn new(
         shared: Arc<Shared>,
         base: Arc<B>,
         robot: RobotModel,
         config: ControlConfig,
         perception: PerceptionConfig,
-        (advisor, memory): (BoxedAdvisor, Option<ParamMemory>),
+        ase: AseParts,
     ) -> Result<Self, String> {
         let params = shared.params.get();
         let mpc = Mpc::new(robot.clone(), params).map_err(|e: ConfigError| e.to_string())?;
-        let recovery = Recovery::new(&mpc, advisor, memory)?;
+        let recovery = Recovery::new(&mpc, ase)?;
         let nav = shared.nav.subscribe();
         let feedback = base.feedback();
         Ok(ControlLoop {

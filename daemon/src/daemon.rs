@@ -11,7 +11,7 @@ use crate::navigator::Navigator;
 use crate::operator::{self, Identity, Link, LinkConfig};
 use crate::param_memory::ParamMemory;
 use crate::perception_feed;
-use crate::recovery::BoxedAdvisor;
+use crate::recovery::{AseParts, BoxedAdvisor};
 use crate::safety::StopReason;
 use crate::state::Shared;
 use serp_advisor::{LlmAdvisor, LlmAdvisorSettings, MapView};
@@ -111,7 +111,7 @@ impl Daemon {
             robot,
             config.control,
             config.perception.clone(),
-            (advisor, memory),
+            AseParts { advisor, memory },
         )
         .map_err(RunError::Setup)?;
         let navigator = Navigator::new(

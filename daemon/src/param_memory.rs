@@ -135,14 +135,4 @@ impl ParamMemory {
             warn!(error = %e, "parameter memory: no thread to write");
         }
     }
-
-    /// Entries in the store (for tests and status).
-    pub fn len(&self) -> usize {
-        crate::state::lock(&self.store).entries().len()
-    }
-
-    /// Whether the store is empty.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
 }

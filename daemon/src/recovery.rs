@@ -137,6 +137,14 @@ impl AseLog {
 /// An advisor made shareable across the ASE thread boundary.
 pub type BoxedAdvisor = Box<dyn Advisor + Send>;
 
+/// What local replanning is configured with.
+pub struct AseParts {
+    /// Asked at the IL epochs.
+    pub advisor: BoxedAdvisor,
+    /// Where verified parameters are remembered and recalled; `None`: no memory.
+    pub memory: Option<ParamMemory>,
+}
+
 /// An epoch to compute.
 struct Job {
     /// The episode it belongs to.
@@ -253,13 +261,11 @@ pub struct Recovery {
 }
 
 impl Recovery {
-    /// Recovery for `mpc`'s problem size with `params`' thresholds; epochs ask `advisor`;
-    /// verified parameters are remembered in, and recalled from, `memory`.
-    pub fn new(
-        mpc: &Mpc,
-        advisor: BoxedAdvisor,
-        memory: Option<ParamMemory>,
-    ) -> Result<Self, String> {
+    /// Recovery for `mpc`'s problem size with its parameters' thresholds; epochs ask
+    /// `parts.advisor`; verified parameters are remembered in, and recalled from,
+    /// `parts.memory`.
+    pub fn new(mpc: &Mpc, parts: AseParts) -> Result<Self, String> {
+        let AseParts { advisor, memory } = parts;
         let thresholds = FailureThresholds::from(&mpc.params().ase);
         let detector = FailureDetector::new(thresholds, HISTORY_TICKS)
             .map_err(|e| format!("ASE thresholds: {e}"))?;
@@ -540,9 +546,7 @@ impl Recovery {
         self.detector.begin(epoch.params);
         Verdict::Drive
     }
-}
 
-impl Recovery {
     /// Captions the scene of the episode's first failure; if the memory holds a similar
     /// scene with other verified parameters, retries with those first (`Some(Drive)`).
     fn recall(
@@ -698,6 +702,14 @@ mod tests {
         panic!("the epoch never came back");
     }
 
+    /// The offline rules with `memory`.
+    fn offline(memory: Option<ParamMemory>) -> AseParts {
+        AseParts {
+            advisor: Box::new(OfflineAdvisor),
+            memory,
+        }
+    }
+
     /// The memory at `path`, once no one else holds it.
     fn reopen(path: &std::path::Path) -> ParamMemory {
         for _ in 0..500 {
@@ -718,7 +730,7 @@ mod tests {
         let shared = Shared::new("t".into(), 0, p0, true, events);
         let mut mpc = solved_mpc(p0);
         let memory = ParamMemory::open(&path, "t").unwrap();
-        let mut recovery = Recovery::new(&mpc, Box::new(OfflineAdvisor), Some(memory)).unwrap();
+        let mut recovery = Recovery::new(&mpc, offline(Some(memory))).unwrap();
         recovery.restart(&shared, &p0);
         let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
         assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
@@ -729,8 +741,12 @@ mod tests {
         drop(recovery);
 
         // Restarted with P⁽⁰⁾ again: the same stall retries with the remembered P at once.
+        let remembered = reopen(&path);
+        drop(remembered);
+        let store = serp_memory::Store::open(&path).unwrap();
+        assert_eq!(store.entries().len(), 1);
+        drop(store);
         let memory = reopen(&path);
-        assert_eq!(memory.len(), 1);
         shared
             .params
             .update(|p| {
@@ -738,7 +754,7 @@ mod tests {
                 Ok(())
             })
             .unwrap();
-        let mut recovery = Recovery::new(&mpc, Box::new(OfflineAdvisor), Some(memory)).unwrap();
+        let mut recovery = Recovery::new(&mpc, offline(Some(memory))).unwrap();
         recovery.restart(&shared, &p0);
         let mut t = t + 1.0;
         let verdict = loop {
@@ -770,7 +786,7 @@ mod tests {
         let first = PlannerParams::default();
         let shared = Shared::new("t".into(), 0, first, true, events);
         let mut mpc = solved_mpc(first);
-        let mut recovery = Recovery::new(&mpc, Box::new(OfflineAdvisor), None).unwrap();
+        let mut recovery = Recovery::new(&mpc, offline(None)).unwrap();
         recovery.restart(&shared, &first);
         let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
         // A kill while the epoch is out: abandoned; its result stays queued on the channel.

@@ -19,6 +19,7 @@ use serp_core::vehicle::VehicleProfile;
 use serpd::config::{ControlConfig, PerceptionConfig};
 use serpd::control::ControlLoop;
 use serpd::events::Events;
+use serpd::recovery::AseParts;
 use serpd::state::{Goal, NavKind, Shared};
 use std::sync::Arc;
 use tokio::time::{Duration, Instant};
@@ -59,7 +60,10 @@ async fn a_control_tick_allocates_only_clarabels_one_per_solve() {
         vehicle.robot_model().unwrap(),
         ControlConfig::default(),
         perception,
-        (Box::new(OfflineAdvisor), None),
+        AseParts {
+            advisor: Box::new(OfflineAdvisor),
+            memory: None,
+        },
     )
     .unwrap();
     let goal = Goal {
