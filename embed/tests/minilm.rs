@@ -3,7 +3,6 @@
 #![cfg(feature = "minilm")]
 
 use std::sync::OnceLock;
-use std::time::Instant;
 
 use serp_embed::{MiniLm, TextEmbedder, cosine};
 
@@ -71,30 +70,4 @@ fn padding_in_a_batch_does_not_change_a_vector() {
     assert!(c > 0.9999, "padded vs unpadded: {c}");
     let norm: f32 = batch[1].iter().map(|x| x * x).sum::<f32>().sqrt();
     assert!((norm - 1.0).abs() < 1e-5);
-}
-
-#[test]
-fn time_per_sentence() {
-    let m = model();
-    let sentences = [
-        "corridor 2.4 m wide; narrowest gap ahead 1.2 m at 3.1 m; speed 0.9 m/s",
-        "open space; clutter 0.1 points/m² within 4 m; speed 1.5 m/s",
-        "I want to play some sports",
-        "find the fire extinguisher in the kitchen",
-    ];
-    m.embed("warm up").unwrap();
-    let rounds = 5;
-    let t0 = Instant::now();
-    for _ in 0..rounds {
-        for s in sentences {
-            m.embed(s).unwrap();
-        }
-    }
-    let one = t0.elapsed().as_secs_f64() * 1e3 / (rounds * sentences.len()) as f64;
-    let t1 = Instant::now();
-    for _ in 0..rounds {
-        m.embed_batch(&sentences).unwrap();
-    }
-    let batched = t1.elapsed().as_secs_f64() * 1e3 / (rounds * sentences.len()) as f64;
-    println!("all-MiniLM-L6-v2: {one:.1} ms per sentence alone, {batched:.1} ms in batches of 4");
 }
