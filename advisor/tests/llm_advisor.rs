@@ -9,8 +9,8 @@ use serde_json::{Value, json};
 use serp_advisor::prompt::SCHEMA_NAME;
 use serp_advisor::{LlmAdvisor, LlmAdvisorSettings, MapView};
 use serp_core::ase::{
-    Advice, Advisor, Ase, AseSettings, EpochInput, EpochKind, OfflineAdvisor, Outcome, Status,
-    Tunables, WEIGHT_BOUNDS,
+    Advice, Advisor, Ase, AseSettings, Descent, EpochInput, EpochKind, Evaluation, OfflineAdvisor,
+    Outcome, Status, Tunables, WEIGHT_BOUNDS,
 };
 use serp_core::sensitivity::LossWeights;
 use serp_llm::loopback::{LoopbackServer, ScriptedResponse, refusal};
@@ -294,7 +294,10 @@ fn ase_asks_the_model_at_il_epochs_only() {
     let situation = Situation::wedged();
     let input = EpochInput {
         failure: &situation.failure,
-        evaluation: situation.context().evaluation,
+        evaluation: Evaluation {
+            at: situation.context().evaluation,
+            descent: Descent::kept(common::params(), situation.context().evaluation.loss),
+        },
     };
     let kinds: Vec<EpochKind> = (0..3)
         .map(|_| {

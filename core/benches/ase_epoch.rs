@@ -5,19 +5,19 @@
 //! The scene is the one of `tests/ase.rs`: a Hunter 2.0 with NeuPAN's weights (η = 10,
 //! d_max = 1 m) stalls before a 1.2 m gap. The drive is run once to the stall; then, 500
 //! times each, on the MPC solved at the failing tick: the evaluation (re-solve + exact
-//! gradient, `Ase::evaluate`), an AD epoch (`Ase::next` at k = 0) and an IL epoch with the
+//! gradient + the AD line search's re-solves, `Ase::evaluate`), an AD epoch (`Ase::next` at k = 0) and an IL epoch with the
 //! offline advisor (`Ase::next` at k = 1, IL at every epoch). Prints median / p99 / max in
 //! ms and one JSON line. A plain binary (`harness = false`).
 
 use serde_json::json;
 use serp_core::ase::episode::{attempt, failing_tick};
 use serp_core::ase::{
-    Ase, AseSettings, EpochInput, Failure, FailureDetector, FailureThresholds, OfflineAdvisor,
-    Outcome, Tunables,
+    Ase, AseSettings, EpochInput, Evaluation, Failure, FailureDetector, FailureThresholds,
+    OfflineAdvisor, Outcome, Tunables,
 };
 use serp_core::closed_loop::Timing;
 use serp_core::mpc::Mpc;
-use serp_core::sensitivity::{LossGradient, LossWeights, Sensitivity};
+use serp_core::sensitivity::{LossWeights, Sensitivity};
 use serp_core::vehicle::VehicleProfile;
 use serp_core::world::World;
 use std::process::ExitCode;
@@ -97,7 +97,7 @@ fn fresh(p0: Tunables, settings: AseSettings) -> Ase {
 }
 
 /// One epoch after `failure`; `None` if refused.
-fn epoch(ase: &mut Ase, failure: &Failure, evaluation: LossGradient) -> Option<()> {
+fn epoch(ase: &mut Ase, failure: &Failure, evaluation: Evaluation) -> Option<()> {
     let input = EpochInput {
         failure,
         evaluation,

@@ -53,12 +53,14 @@ pub enum ParamId {
     ClearMin,
     /// ASE: most self-evolution epochs Y before global replanning.
     Epochs,
-    /// ASE: learning rate ε of the AD step.
+    /// ASE: first trial step of the AD line search (log-factor of the steepest value).
     LearningRate,
     /// ASE: spacing of the IL epochs (X = its positive multiples).
     IlEvery,
     /// ASE: largest factor one epoch may change a tuned value or loss weight by.
     StepMax,
+    /// ASE: progress towards the goal past a failure that verifies the retry.
+    PassDist,
 }
 
 /// When a change to a parameter can take effect.
@@ -128,7 +130,7 @@ use Scope::{Live, Restart};
 /// Every planner tunable, in fixed order (index = `ParamId as usize`).
 /// Columns: id, MAVLink name, config key, unit, (min, max, default), integer, scope, meaning.
 #[rustfmt::skip]
-pub const TABLE: [ParamSpec; 24] = [
+pub const TABLE: [ParamSpec; 25] = [
     spec(P::QS, "MPC_Q_S", "q_s", "1/m^2", (0.0, 100.0, 1.0), false, Live,
         "weight of the squared deviation from the reference path states"),
     spec(P::PV, "MPC_P_V", "p_v", "s^2/m^2", (0.0, 100.0, 1.0), false, Live,
@@ -171,12 +173,14 @@ pub const TABLE: [ParamSpec; 24] = [
         "footprint clearance below this is a near-collision failure (0 or less: a collision)"),
     spec(P::Epochs, "ASE_EPOCHS", "epochs", "epochs", (1.0, 100.0, 20.0), true, Live,
         "self-evolution epochs Y before handing over to global replanning"),
-    spec(P::LearningRate, "ASE_LR", "lr", "1", (1.0e-6, 1.0, 0.01), false, Live,
-        "AD learning rate: log-space step per unit of x*dL/dx"),
+    spec(P::LearningRate, "ASE_LR", "lr", "1", (1.0e-3, 1.0, 0.4), false, Live,
+        "AD line search: first trial step, as ln of the factor the steepest value moves by"),
     spec(P::IlEvery, "ASE_IL_EVERY", "il_every", "epochs", (1.0, 100.0, 5.0), true, Live,
         "epochs k that are positive multiples of this are IL epochs, the others AD"),
     spec(P::StepMax, "ASE_STEP_MAX", "step_max", "1", (1.05, 10.0, 2.0), false, Live,
         "largest factor by which one epoch may change a tuned value or loss weight"),
+    spec(P::PassDist, "ASE_PASS_DIST", "pass_dist", "m", (0.5, 100.0, 3.0), false, Live,
+        "a retry that gets this much closer to the goal than where it failed is verified"),
 ];
 
 impl ParamId {
@@ -333,6 +337,8 @@ pub struct AseParams {
     pub il_every: usize,
     /// See [`ParamId::StepMax`].
     pub step_max: f64,
+    /// See [`ParamId::PassDist`] [m].
+    pub pass_dist: f64,
 }
 
 impl Default for AseParams {
@@ -369,6 +375,7 @@ impl Default for PlannerParams {
                 lr: 0.0,
                 il_every: 0,
                 step_max: 0.0,
+                pass_dist: 0.0,
             },
         };
         for s in &TABLE {
@@ -406,6 +413,7 @@ impl PlannerParams {
             P::LearningRate => self.ase.lr,
             P::IlEvery => self.ase.il_every as f64,
             P::StepMax => self.ase.step_max,
+            P::PassDist => self.ase.pass_dist,
         }
     }
 
@@ -462,6 +470,7 @@ impl PlannerParams {
             P::LearningRate => self.ase.lr = value,
             P::IlEvery => self.ase.il_every = value as usize,
             P::StepMax => self.ase.step_max = value,
+            P::PassDist => self.ase.pass_dist = value,
         }
     }
 }

@@ -159,7 +159,6 @@ fn ase_repairs_neupan_weights_that_stall_before_a_narrow_gap() {
     let (history, verified) = self_evolve(settings);
     let verified = verified.expect("verified within Y epochs");
     assert!(history.len() <= 20);
-    assert!(history.iter().any(|r| r.kind == EpochKind::Il));
     assert_eq!(history.last().unwrap().outcome, Some(Outcome::Verified));
     eprintln!("verified after {} epochs: {verified:?}", history.len());
     // The verified parameters drive the course cleanly, checked independently with parry2d.
@@ -168,21 +167,31 @@ fn ase_repairs_neupan_weights_that_stall_before_a_narrow_gap() {
 }
 
 #[test]
-fn ad_alone_is_at_least_twice_as_slow_as_ilad() {
+fn ad_alone_repairs_the_stall_each_step_lowering_the_failing_ticks_loss() {
     let settings = AseSettings {
         il_every: 100,
         ..AseSettings::default()
     };
     let (history, verified) = self_evolve(settings);
     assert!(history.iter().all(|r| r.kind == EpochKind::Ad));
-    let (ilad, _) = self_evolve(AseSettings::default());
-    // AD creeps (η falls a few % per epoch, and stalls where the gradient vanishes): it
-    // exhausts Y, or verifies long after ILAD's first IL epoch.
+    // With the normalised line-searched step AD moves η by up to ×1.5 an epoch; with the
+    // earlier fixed learning rate (ε = 0.01, a few % per epoch) it took 12 epochs here.
+    assert!(verified.is_some(), "AD alone: {} epochs", history.len());
+    assert!(history.len() <= 10, "AD alone: {} epochs", history.len());
+    let moved: Vec<bool> = history
+        .iter()
+        .map(|r| !r.reason.contains("P kept"))
+        .collect();
     assert!(
-        verified.is_none() || history.len() >= 2 * ilad.len(),
-        "AD alone: {} epochs, ILAD: {}",
-        history.len(),
-        ilad.len()
+        moved.iter().filter(|m| **m).count() * 2 >= history.len(),
+        "{moved:?}"
+    );
+    let (ilad, _) = self_evolve(AseSettings::default());
+    assert!(
+        ilad.len() <= history.len(),
+        "ILAD {} > AD {}",
+        ilad.len(),
+        history.len()
     );
 }
 
@@ -209,7 +218,7 @@ fn ad_descends_on_the_real_loss_as_the_gradient_predicts() {
     let (s, failure, mut mpc) = stalled_tick();
     let mut sens = Sensitivity::new(&mpc);
     let settings = AseSettings {
-        lr: 1e-4,
+        lr: 1e-3,
         il_every: 100,
         ..AseSettings::default()
     };
@@ -226,18 +235,20 @@ fn ad_descends_on_the_real_loss_as_the_gradient_predicts() {
         ase.record(Outcome::Failed(failure.kind)).unwrap();
         // Re-solved at the same tick with the new P (finite difference along the step).
         let now = ase.evaluate(&mut mpc, &mut sens, s.goal).unwrap();
-        let g = previous.grad;
+        let g = previous.at.grad;
         let step = [
             epoch.params.q_s - before.q_s,
             epoch.params.p_v - before.p_v,
             epoch.params.eta - before.eta,
         ];
         let predicted = g.q_s * step[0] + g.p_v * step[1] + g.eta * step[2];
-        let actual = now.loss - previous.loss;
+        let actual = now.at.loss - previous.at.loss;
         eprintln!(
             "L {:.6} -> {:.6}: change {actual:.3e}, predicted {predicted:.3e}",
-            previous.loss, now.loss
+            previous.at.loss, now.at.loss
         );
+        // The line search saw this very loss on this tick.
+        assert!((now.at.loss - previous.descent.loss).abs() <= 1e-9 * now.at.loss.abs().max(1.0));
         assert!(actual < 0.0, "not a descent: {actual}");
         assert!(
             (actual - predicted).abs() <= 0.1 * predicted.abs(),

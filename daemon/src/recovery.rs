@@ -6,7 +6,8 @@
 //!    ▲                      (control thread, ≈ ms)                (AD step, or IL: advisor)
 //!    │                                                                    │
 //!    └──── retry from here with P⁽ᵏ⁺¹⁾ (PARAM shows it) ◄── new P, weights ┘
-//! goal reached → verified (keep P) · another failure → next epoch · Y epochs → exhausted: hold
+//! passed (ASE_PASS_DIST closer to the goal) or goal reached → verified (keep P)
+//! another failure → next epoch · Y epochs → exhausted: hold
 //! ```
 //!
 //! The control loop feeds every driving tick to a [`FailureDetector`]. When it fires, the tick
@@ -16,7 +17,11 @@
 //! thread of its own, so the loop keeps ticking (and holding) meanwhile. The new P goes into
 //! the [`ParamStore`](crate::state::ParamStore) like an operator's PARAM_SET, so the MAVLink
 //! parameter list and dumps show it, and the robot retries *from where it stopped*: the
-//! retry is verified when the goal is reached with no failure.
+//! retry is verified when it gets `ASE_PASS_DIST` closer to the goal than where it last
+//! failed (the obstacle is behind it: the local plan worked), or reaches the goal, with no
+//! failure. A course with several obstacles thus gets one episode per obstacle, each
+//! starting from the parameters the last one verified, rather than one episode whose
+//! epochs (and IL schedule) run on across obstacles it has long passed.
 //!
 //! Each episode starts from the loss weights (1, 1, 1, 1) and the parameters in force. An
 //! exhausted episode restores P⁽⁰⁾ and drops the goal (the robot holds; global replanning
@@ -39,12 +44,13 @@ use serde::Serialize;
 use serp_core::ase::failure::Sample;
 use serp_core::ase::{
     Advisor, AdvisorContext, AdvisorError, Ase, AseError, AseSettings, Epoch, EpochInput,
-    EpochRecord, Failure, FailureDetector, FailureThresholds, Outcome, Status, Tunables,
+    EpochRecord, Evaluation, Failure, FailureDetector, FailureThresholds, Outcome, Status,
+    Tunables,
 };
 use serp_core::kinematics::Pose;
 use serp_core::mpc::Mpc;
 use serp_core::params::{ParamError, PlannerParams};
-use serp_core::sensitivity::{LossGradient, LossWeights, Sensitivity};
+use serp_core::sensitivity::{LossWeights, Sensitivity};
 use std::cell::Cell;
 use std::collections::VecDeque;
 use std::sync::mpsc;
@@ -151,7 +157,7 @@ struct Job {
     episode: u64,
     ase: Ase,
     failure: Failure,
-    evaluation: LossGradient,
+    evaluation: Evaluation,
 }
 
 /// A computed epoch.
@@ -245,6 +251,8 @@ struct Episode {
     p0: PlannerParams,
     /// The captioned scene of the first failure (with a memory).
     scene: Option<Scene>,
+    /// Straight-line distance to the goal at the latest failure [m].
+    failed_at: f64,
 }
 
 /// The daemon's local replanning: failure detection, epochs, retries.
@@ -258,6 +266,8 @@ pub struct Recovery {
     memory: Option<ParamMemory>,
     /// Robot width for scene captions [m].
     width: f64,
+    /// `ASE_PASS_DIST` [m].
+    pass_dist: f64,
 }
 
 impl Recovery {
@@ -279,6 +289,7 @@ impl Recovery {
             origin: Instant::now(),
             memory,
             width: footprint_width(mpc),
+            pass_dist: mpc.params().ase.pass_dist,
         })
     }
 
@@ -294,6 +305,7 @@ impl Recovery {
 
     /// Takes new thresholds from changed parameters.
     pub fn set_params(&mut self, params: &PlannerParams) -> Result<(), String> {
+        self.pass_dist = params.ase.pass_dist;
         self.detector
             .set_thresholds(FailureThresholds::from(&params.ase))
             .map_err(|e| e.to_string())
@@ -343,7 +355,10 @@ impl Recovery {
     ) -> Verdict {
         let failure = match self.detector.observe(sample) {
             Ok(Some(f)) => f.clone(),
-            Ok(None) => return Verdict::Drive,
+            Ok(None) => {
+                self.check_passed(shared, sample);
+                return Verdict::Drive;
+            }
             Err(e) => {
                 shared
                     .events
@@ -360,6 +375,22 @@ impl Recovery {
 
     /// The goal was reached: a running episode is verified.
     pub fn arrived(&mut self, shared: &Shared) {
+        self.verify(shared, "goal reached");
+    }
+
+    /// A retry that got `pass_dist` closer to the goal than where it failed is verified.
+    fn check_passed(&mut self, shared: &Shared, sample: &Sample) {
+        let passed = match (&self.episode, sample.goal_distance) {
+            (Some(e), Some(d)) => e.ase.is_some() && e.failed_at - d >= self.pass_dist,
+            _ => false,
+        };
+        if passed {
+            self.verify(shared, "passed");
+        }
+    }
+
+    /// Ends a running episode as verified (`how`: passed or goal reached) and remembers it.
+    fn verify(&mut self, shared: &Shared, how: &str) {
         let Some(mut episode) = self.episode.take() else {
             return;
         };
@@ -381,7 +412,7 @@ impl Recovery {
         sync_history(shared, ase, EpisodeEnd::Verified);
         shared.events.emit(
             Severity::Info,
-            format_args!("ASE verified after {k} epochs: eta {:.2}", p.eta),
+            format_args!("ASE verified after {k} epochs ({how}): eta {:.2}", p.eta),
         );
         if let (Some(memory), Some(scene)) = (&self.memory, &episode.scene) {
             memory.remember(scene, p, *ase.weights(), k);
@@ -405,6 +436,7 @@ impl Recovery {
                 Err(e) => return self.fail(shared, e),
             },
         };
+        episode.failed_at = sample.goal_distance.unwrap_or(0.0);
         let fresh = episode.ase.as_ref().is_some_and(|a| a.history().is_empty());
         if episode.scene.is_none() && fresh {
             let (world, speed) = (sample.obstacles, sample.speed);
@@ -469,6 +501,7 @@ impl Recovery {
             evaluate: Duration::ZERO,
             p0,
             scene: None,
+            failed_at: 0.0,
         })
     }
 
@@ -778,6 +811,55 @@ mod tests {
             shared.ase.episodes().pop().unwrap().end,
             EpisodeEnd::Verified
         );
+    }
+
+    #[test]
+    fn a_retry_that_gets_past_the_failure_verifies_and_the_next_failure_starts_afresh() {
+        let (events, _rx) = Events::new(64);
+        let p0 = PlannerParams::default();
+        let shared = Shared::new("t".into(), 0, p0, true, events);
+        let mut mpc = solved_mpc(p0);
+        let mut recovery = Recovery::new(&mpc, offline(None)).unwrap();
+        recovery.restart(&shared, &p0);
+        let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
+        assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
+        let evolved = shared.params.get();
+        // Driving on, 5 m from the goal where it failed: verified once 3 m closer.
+        let driving = |t: f64, to_goal: f64| Sample {
+            speed: 0.5,
+            pose: Pose::new(5.0 - to_goal, 0.0, 0.0),
+            goal_distance: Some(to_goal),
+            ..still(t)
+        };
+        for (i, to_goal) in [4.5, 3.0, 2.1].into_iter().enumerate() {
+            let sample = driving(t + 0.1 * (i + 1) as f64, to_goal);
+            assert_eq!(
+                recovery.observe(&shared, &sample, &mut mpc, GOAL),
+                Verdict::Drive
+            );
+            assert!(
+                recovery.active(),
+                "{to_goal} m from the goal is not yet passed"
+            );
+        }
+        let sample = driving(t + 0.5, 1.9);
+        assert_eq!(
+            recovery.observe(&shared, &sample, &mut mpc, GOAL),
+            Verdict::Drive
+        );
+        assert!(!recovery.active(), "3.1 m past the failure: verified");
+        let episodes = shared.ase.episodes();
+        assert_eq!(episodes[0].end, EpisodeEnd::Verified);
+        assert_eq!(shared.params.get(), evolved, "the verified P stays");
+        // The next stall opens a second episode from the verified P, with epoch 0 again.
+        let mut mpc = solved_mpc(evolved);
+        recovery.restart(&shared, &evolved);
+        stall(&mut recovery, &shared, &mut mpc, t + 1.0);
+        assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
+        let episodes = shared.ase.episodes();
+        assert_eq!(episodes.len(), 2);
+        assert_eq!(episodes[1].initial, Tunables::of(&evolved));
+        assert_eq!(episodes[1].epochs[0].record.k, 0);
     }
 
     #[test]

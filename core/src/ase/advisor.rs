@@ -9,6 +9,7 @@
 //! | AD stalled (loss fell < 2 % over the AD epochs since the last IL) *and* the last IL already applied this failure's rule | reset to a distant point | kept |
 //! | stationary, held back (clearance ≥ ½·d_max: the clearance reward outweighs progress) | η ↓, d_max ↓, p_v ↑ | γ ↓, β ↑, ω ↑ |
 //! | stationary, wedged (clearance < ½·d_max: tracking pulls into the obstruction) | q_s ↓, p_v ↓, η ↑ | α ↓, β ↓, γ ↑ |
+//! | stationary again after the last IL applied one of those two, not after both | the other one | the other one |
 //! | collision or clearance below the minimum | η ↑, d_min ↑, q_s ↓ | γ ↑, α ↓ |
 //! | goal timeout (moving, not arriving) | p_v ↑, η ↓ | β ↑, ω ↑ |
 //! | target missing | q_s ↑ | α ↑, ω ↑ |
@@ -18,6 +19,11 @@
 //! is this MPC's NeuPAN-weight failure: with η = 10, d_max = 1 m the robot stops about d_max
 //! short of a gap because any clearance below d_max costs more reward than progress gains,
 //! and raising η there makes it worse.
+//!
+//! The clearance test between "held back" and "wedged" is a guess: at a door barely wider
+//! than the robot the frame is close (it looks wedged) while the way ahead is open (it is
+//! held back, and raising η there holds it back harder). So when a stall persists after one
+//! of the two moves, the next IL epoch tries the other before anything else.
 //!
 //! Rules come first: a failure's rule is a directed move that usually fixes it at once
 //! (experiments: IL-only succeeds in about two epochs), while a reset is a blind jump. The
@@ -274,6 +280,9 @@ pub struct OfflineAdvisor;
 
 impl Advisor for OfflineAdvisor {
     fn advise(&self, ctx: &AdvisorContext) -> Result<Advice, AdvisorError> {
+        if let Some(other) = other_stall_hypothesis(ctx) {
+            return Ok(apply_moves(ctx, &other));
+        }
         match ad_stalled(ctx) {
             Some(drop) if rule_tried(ctx) => Ok(reset(ctx, drop)),
             _ => Ok(rule(ctx)),
@@ -307,6 +316,50 @@ fn ad_stalled(ctx: &AdvisorContext) -> Option<f64> {
     (drop < AD_STALL_FRACTION).then_some(drop)
 }
 
+/// Reason of the "held back" stall rule.
+const HELD_BACK: &str = "stationary with clearance to spare: the clearance reward holds the \
+                         robot back; lower eta and d_max, raise p_v (loss: gamma down, beta \
+                         and omega up)";
+
+/// Reason of the "wedged" stall rule.
+const WEDGED: &str = "stationary, wedged at an obstruction: loosen tracking (q_s, p_v down) \
+                      and reward clearance (eta up; loss: alpha, beta down, gamma up)";
+
+/// The stall rule: held back or wedged.
+fn stall_moves(held_back: bool) -> Moves {
+    match held_back {
+        true => Moves {
+            params: [0.0, 1.0, -1.0, -1.0, 0.0],
+            weights: [0.0, 1.0, -1.0, 1.0],
+            reason: HELD_BACK,
+        },
+        false => Moves {
+            params: [-1.0, -1.0, 1.0, 0.0, 0.0],
+            weights: [-1.0, -1.0, 1.0, 0.0],
+            reason: WEDGED,
+        },
+    }
+}
+
+/// For a stall after an IL epoch that applied one stall rule (and the one before it did
+/// not apply the other), the other rule (module doc).
+fn other_stall_hypothesis(ctx: &AdvisorContext) -> Option<Moves> {
+    if ctx.failure.kind != FailureKind::Stationary {
+        return None;
+    }
+    let mut il = ctx.history.iter().rev().filter(|r| r.kind == EpochKind::Il);
+    let last = il.next().filter(|r| r.failure == FailureKind::Stationary)?;
+    let held_back = [HELD_BACK, WEDGED]
+        .iter()
+        .position(|r| last.reason.starts_with(r))?
+        == 0;
+    let switched = il.next().is_some_and(|r| {
+        let other = if held_back { WEDGED } else { HELD_BACK };
+        r.reason.starts_with(other)
+    });
+    (!switched).then(|| stall_moves(!held_back))
+}
+
 /// Multiplicative moves of the tuned values and weights, as exponents of the rule factor:
 /// `+1` raises by one factor, `−1` lowers.
 struct Moves {
@@ -319,18 +372,9 @@ struct Moves {
 fn rule(ctx: &AdvisorContext) -> Advice {
     let c = &ctx.failure.context;
     let moves = match ctx.failure.kind {
-        FailureKind::Stationary if c.clearance >= HELD_BACK_FRACTION * ctx.params.d_max => Moves {
-            params: [0.0, 1.0, -1.0, -1.0, 0.0],
-            weights: [0.0, 1.0, -1.0, 1.0],
-            reason: "stationary with clearance to spare: the clearance reward holds the robot \
-                     back; lower eta and d_max, raise p_v (loss: gamma down, beta and omega up)",
-        },
-        FailureKind::Stationary => Moves {
-            params: [-1.0, -1.0, 1.0, 0.0, 0.0],
-            weights: [-1.0, -1.0, 1.0, 0.0],
-            reason: "stationary, wedged at an obstruction: loosen tracking (q_s, p_v down) and \
-                     reward clearance (eta up; loss: alpha, beta down, gamma up)",
-        },
+        FailureKind::Stationary => {
+            stall_moves(c.clearance >= HELD_BACK_FRACTION * ctx.params.d_max)
+        }
         FailureKind::Collision | FailureKind::Clearance => Moves {
             params: [-1.0, 0.0, 1.0, 0.0, 1.0],
             weights: [-1.0, 0.0, 1.0, 0.0],
@@ -541,6 +585,26 @@ mod tests {
         (history[0].kind, history[0].reason) = (EpochKind::Il, "stationary rule".into());
         history.extend(ad_history(losses));
         history
+    }
+
+    #[test]
+    fn a_stall_that_persists_after_one_stall_rule_gets_the_other_once() {
+        // Clearance 0.2 of d_max 1 reads "wedged"; the wedged rule was applied and failed.
+        let f = failure(FailureKind::Stationary, 0.2);
+        let mut history = after_rule(&[10.0, 9.0]);
+        history[0].reason = WEDGED.into();
+        let a = OfflineAdvisor.advise(&context(&f, &history, 8.0)).unwrap();
+        assert_eq!(a, advise(FailureKind::Stationary, 0.8), "{}", a.reason);
+        // Both tried (wedged, then held back): back to the rule the clearance asks for.
+        let mut both = history.clone();
+        both.extend(after_rule(&[8.0, 7.0]));
+        both[3].reason = HELD_BACK.into();
+        let a = OfflineAdvisor.advise(&context(&f, &both, 6.0)).unwrap();
+        assert_eq!(a, advise(FailureKind::Stationary, 0.2), "{}", a.reason);
+        // Another failure kind now: its own rule.
+        let c = failure(FailureKind::Collision, 0.0);
+        let a = OfflineAdvisor.advise(&context(&c, &history, 8.0)).unwrap();
+        assert_eq!(a, advise(FailureKind::Collision, 0.0), "{}", a.reason);
     }
 
     #[test]

@@ -23,21 +23,31 @@
 //!
 //! q_s [1/m²], p_v [s²/m²] and η [1/m] have different units, and their useful values span
 //! decades (NeuPAN's η = 10 against q_s = 1). A plain step `x − ε·∂L/∂x` would need one
-//! learning rate per parameter and per scene. AD therefore steps in log space:
+//! learning rate per parameter and per scene. AD therefore steps in log space, along
+//! `g = ∂L/∂ln x = x·∂L/∂x` — the loss change per *relative* change of x, unit-free, so one
+//! step size serves all three (weights of a cost act through their ratios, which a relative
+//! step changes evenly).
+//!
+//! Nor does one step size serve every failure: the loss at a failing tick ranges from
+//! about 8 to 40 between two stalls a few centimetres apart, and its gradient with it, so a
+//! fixed ε either crawls (the daemon measured 0.05 % per epoch at ε = 0.01) or leaps. Every
+//! epoch costs a retry on the robot (seconds), so AD takes a *normalised* steepest-descent
+//! step with a backtracking (Armijo) line search on the failing tick itself, which the MPC
+//! can re-solve in well under a millisecond:
 //!
 //! ```text
-//! ln x ← ln x − clamp(ε · x·∂L/∂x, ±ln step_max),   x ← Π(x)
+//! d = −g / ‖g‖∞                       (the steepest value moves by the full step)
+//! for s = lr, lr/2, … (DESCENT_TRIALS, each at most ln step_max):
+//!     x' = Π(x · exp(s·d));  accept the first with L(x') ≤ L(x) + c·g·(ln x' − ln x)
+//! none accepted: x is kept (no descent within the trust region on this tick)
 //! ```
 //!
-//! `x·∂L/∂x = ∂L/∂ln x` is the loss change per *relative* change of x: unit-free in x, so one
-//! ε serves all three, and the step is a relative one (weights of a cost act through their
-//! ratios, which a relative step changes evenly). The clamp is a trust region: no epoch
-//! changes a value by more than the factor `step_max` however steep the gradient (the same
-//! cap the advisor's advice is held to). In x the step is `−ε·x²·∂L/∂x` to first order: the
-//! gradient scaled by a positive diagonal, hence a descent direction, so small steps descend
-//! monotonically on a convex loss. Π clips to the table bounds; below a small floor (1e-4 of
-//! a row's maximum) steps start from the floor, and a coordinate whose step would move
-//! against its gradient (possible only from below the floor) is left unchanged.
+//! Every accepted step lowers the tick's loss, so on a fixed (convex) loss AD descends
+//! monotonically; the largest step is a trust region (no epoch changes a value by more
+//! than `step_max`, the same cap the advisor's advice is held to). Π clips to the table
+//! bounds; below a small floor (1e-4 of a row's maximum) steps start from the floor, and a
+//! coordinate whose step would move against its gradient (possible only from below the
+//! floor) is left unchanged.
 //!
 //! # Why AD leaves d_max and d_min alone
 //!
@@ -58,6 +68,9 @@ use crate::sensitivity::{LossGradient, LossWeights, ParamGradient, Sensitivity, 
 use serde::Serialize;
 use std::fmt;
 
+/// The AD coordinates (q_s, p_v, η).
+const AD: usize = Tunables::AD_COUNT;
+
 /// Longest STATUSTEXT a MAVLink message carries, in characters.
 pub const STATUSTEXT_LEN: usize = 50;
 
@@ -66,7 +79,8 @@ pub const STATUSTEXT_LEN: usize = 50;
 pub struct AseSettings {
     /// Most epochs Y before global replanning.
     pub epochs: usize,
-    /// AD learning rate ε (log-space step per unit of x·∂L/∂x).
+    /// AD's first trial step: ln of the factor by which the value with the steepest
+    /// log-gradient moves (module doc, "Step scaling").
     pub lr: f64,
     /// IL at the positive multiples of this (X); AD at the other epochs.
     pub il_every: usize,
@@ -115,14 +129,56 @@ pub enum EpochKind {
     Il,
 }
 
-/// What the caller learned from the failed attempt: the failure and the loss with its
-/// gradient at the failing tick under the current P and weights (see [`Ase::evaluate`]).
+/// What the caller learned from the failed attempt: the failure and the evaluation of its
+/// failing tick under the current P and weights (see [`Ase::evaluate`]).
 #[derive(Clone, Copy, Debug)]
 pub struct EpochInput<'a> {
     /// The failure of the attempt.
     pub failure: &'a Failure,
-    /// L and ∂L/∂(q_s, p_v, η, d_max) at the failing tick.
-    pub evaluation: LossGradient,
+    /// L, ∂L/∂P and the AD descent at the failing tick.
+    pub evaluation: Evaluation,
+}
+
+/// One failing tick evaluated: L and ∂L/∂(q_s, p_v, η, d_max) at the current P, and the
+/// step an AD epoch takes from there ([`descend`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// Loss and gradient at the current P.
+    pub at: LossGradient,
+    /// The line search's result.
+    pub descent: Descent,
+}
+
+/// Trial steps of the AD line search (halving from `lr`).
+pub const DESCENT_TRIALS: usize = 5;
+
+/// Armijo constant c: an accepted step lowers the loss by at least this fraction of what
+/// the gradient predicts.
+pub const ARMIJO: f64 = 1e-4;
+
+/// Where the AD line search ended.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Descent {
+    /// The accepted P (the current P if no trial was accepted).
+    pub params: Tunables,
+    /// Loss at `params` on the failing tick.
+    pub loss: f64,
+    /// The accepted step (ln of the steepest value's factor), 0 if none.
+    pub step: f64,
+    /// Losses evaluated.
+    pub trials: usize,
+}
+
+impl Descent {
+    /// No step: `params` kept, with their `loss`.
+    pub fn kept(params: Tunables, loss: f64) -> Self {
+        Descent {
+            params,
+            loss,
+            step: 0.0,
+            trials: 0,
+        }
+    }
 }
 
 /// The result of retrying with an epoch's P.
@@ -279,22 +335,87 @@ pub fn evaluate(
         .map_err(EvalError::Sensitivity)
 }
 
-/// One AD step from `p` (module doc: log-space, trust region `step_max`, projected onto the
-/// table bounds); d_max and d_min are kept. [`Ase`] checks its inputs; here a non-finite
-/// gradient component leaves its value unchanged.
-pub fn ad_step(p: &Tunables, grad: &ParamGradient, lr: f64, step_max: f64) -> Tunables {
+/// Log-space gradient `∂L/∂ln x` of the AD coordinates (q_s, p_v, η), each from the row's
+/// floor upwards (module doc). A non-finite component, or one whose descent is blocked by
+/// its bound, counts as 0 (so it does not shrink the normalised step of the others).
+fn log_gradient(p: &Tunables, grad: &ParamGradient) -> [f64; AD] {
+    let v = p.to_array();
     let g = [grad.q_s, grad.p_v, grad.eta];
-    let limit = step_max.ln();
-    let mut v = p.to_array();
-    for (i, (x, g)) in v.iter_mut().zip(g).enumerate() {
+    std::array::from_fn(|i| {
         let range = Range::of(Tunables::IDS[i]);
-        let log_step = (-lr * x.max(range.floor) * g).clamp(-limit, limit);
-        let next = range.scale(*x, log_step);
-        if (next - *x) * g <= 0.0 {
+        let d = v[i].max(range.floor) * g[i];
+        let blocked = range.scale(v[i], -1e-6 * d.signum()) == v[i];
+        if d.is_finite() && !blocked { d } else { 0.0 }
+    })
+}
+
+/// `p` moved by the log step `s · d` (projected onto the table bounds); d_max and d_min are
+/// kept, and so is a value whose move would go against its gradient `g`. Also returns
+/// `g · (ln x' − ln x)`, the loss change the gradient predicts.
+fn trial(p: &Tunables, g: &[f64; AD], d: &[f64; AD], s: f64) -> (Tunables, f64) {
+    let mut v = p.to_array();
+    let mut predicted = 0.0;
+    for (i, x) in v.iter_mut().enumerate().take(Tunables::AD_COUNT) {
+        let range = Range::of(Tunables::IDS[i]);
+        let next = range.scale(*x, s * d[i]);
+        if (next - *x) * g[i] <= 0.0 {
+            predicted += g[i] * (range.log(next) - range.log(*x));
             *x = next;
         }
     }
-    Tunables::from_array(v)
+    (Tunables::from_array(v), predicted)
+}
+
+/// The AD step from `p` (module doc, "Step scaling"): normalised steepest descent in log
+/// space with a backtracking line search. `at` is L and ∂L/∂P at `p`; `loss` evaluates L at
+/// a trial P on the same tick (`None`: that P could not be solved, the trial is refused).
+pub fn descend(
+    p: &Tunables,
+    at: &LossGradient,
+    settings: &AseSettings,
+    mut loss: impl FnMut(&Tunables) -> Option<f64>,
+) -> Descent {
+    let g = log_gradient(p, &at.grad);
+    let norm = g.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let mut descent = Descent::kept(*p, at.loss);
+    if norm == 0.0 || !at.loss.is_finite() {
+        return descent;
+    }
+    let d = g.map(|x| -x / norm);
+    let mut s = settings.lr.min(settings.step_max.ln());
+    for _ in 0..DESCENT_TRIALS {
+        let (next, predicted) = trial(p, &g, &d, s);
+        if predicted >= 0.0 {
+            break; // pinned at the bounds: nothing left to move
+        }
+        descent.trials += 1;
+        if let Some(l) = loss(&next).filter(|l| *l <= at.loss + ARMIJO * predicted) {
+            (descent.params, descent.loss, descent.step) = (next, l, s);
+            break;
+        }
+        s *= 0.5;
+    }
+    descent
+}
+
+/// [`descend`] on the MPC's failing tick: each trial re-solves it (loss only). The MPC is
+/// left with the parameters of `p` (not solved with them: the caller's next tick is).
+pub fn descend_on_tick(
+    mpc: &mut Mpc,
+    p: &Tunables,
+    at: &LossGradient,
+    weights: &LossWeights,
+    goal: Pose,
+    settings: &AseSettings,
+) -> Result<Descent, EvalError> {
+    let base = *mpc.params();
+    let descent = descend(p, at, settings, |t| {
+        let full = t.apply(&base).ok()?;
+        mpc.resolve(&full).ok()?;
+        crate::sensitivity::loss(mpc, weights, goal).ok()
+    });
+    mpc.set_params(&base).map_err(EvalError::Param)?;
+    Ok(descent)
 }
 
 /// Where the loop stands.
@@ -361,15 +482,19 @@ impl Ase {
         &self.history
     }
 
-    /// Loss and gradient of the current P and weights on the MPC's failing tick: the
-    /// [`EpochInput::evaluation`] for [`Ase::next`]. See [`evaluate`].
+    /// Loss and gradient of the current P and weights on the MPC's failing tick, and the
+    /// AD line search there: the [`EpochInput::evaluation`] for [`Ase::next`]. See
+    /// [`evaluate`] and [`descend_on_tick`] (together 1 + [`DESCENT_TRIALS`] solves at most).
     pub fn evaluate(
         &self,
         mpc: &mut Mpc,
         sens: &mut Sensitivity,
         goal: Pose,
-    ) -> Result<LossGradient, EvalError> {
-        evaluate(mpc, sens, &self.params, &self.weights, goal)
+    ) -> Result<Evaluation, EvalError> {
+        let (p, w) = (&self.params, &self.weights);
+        let at = evaluate(mpc, sens, p, w, goal)?;
+        let descent = descend_on_tick(mpc, p, &at, w, goal, &self.settings)?;
+        Ok(Evaluation { at, descent })
     }
 
     /// Runs epoch k after a failed attempt (AD or IL) and asks for a retry with its P.
@@ -379,19 +504,19 @@ impl Ase {
             Phase::Over => return Err(AseError::Finished),
             Phase::Failed => {}
         }
-        check_evaluation(&input.evaluation)?;
+        check_evaluation(&input.evaluation.at)?;
         let k = self.history.len();
         let (kind, params, weights, reason) = if self.settings.is_il(k) {
             self.il_step(k, input, advisor)
         } else {
-            self.ad(&input.evaluation, "AD step".into())
+            self.ad(&input.evaluation, None)
         };
         self.history.push(EpochRecord {
             k,
             kind,
             failure: input.failure.kind,
-            loss: input.evaluation.loss,
-            gradient: input.evaluation.grad,
+            loss: input.evaluation.at.loss,
+            gradient: input.evaluation.at.grad,
             params,
             weights,
             outcome: None,
@@ -427,14 +552,33 @@ impl Ase {
         Ok(status)
     }
 
+    /// AD: the line search's P (`why`: the advisor failure it stands in for).
     fn ad(
         &self,
-        evaluation: &LossGradient,
-        reason: String,
+        evaluation: &Evaluation,
+        why: Option<String>,
     ) -> (EpochKind, Tunables, LossWeights, String) {
-        let s = &self.settings;
-        let params = ad_step(&self.params, &evaluation.grad, s.lr, s.step_max);
-        (EpochKind::Ad, params, self.weights, reason)
+        let d = &evaluation.descent;
+        let step = if d.step > 0.0 {
+            format!(
+                "AD step x{:.2} on the steepest value: L {:.3} -> {:.3} on the failing tick \
+                 ({} trials)",
+                d.step.exp(),
+                evaluation.at.loss,
+                d.loss,
+                d.trials
+            )
+        } else {
+            format!(
+                "AD: no descent within the trust region on the failing tick ({} trials); P kept",
+                d.trials
+            )
+        };
+        let reason = match why {
+            Some(why) => format!("advisor failed ({why}); {step}"),
+            None => step,
+        };
+        (EpochKind::Ad, d.params, self.weights, reason)
     }
 
     /// IL: the advisor's advice, validated; an AD step if the advisor fails or its advice is
@@ -451,7 +595,7 @@ impl Ase {
             params: self.params,
             weights: self.weights,
             initial: self.initial,
-            evaluation: input.evaluation,
+            evaluation: input.evaluation.at,
             step_max: self.settings.step_max,
             history: &self.history,
         };
@@ -464,7 +608,7 @@ impl Ase {
                 let reason = v.describe();
                 (EpochKind::Il, v.advice.params, v.advice.weights, reason)
             }
-            Err(e) => self.ad(&input.evaluation, format!("advisor failed ({e}); AD step")),
+            Err(e) => self.ad(&input.evaluation, Some(e)),
         }
     }
 }
@@ -512,6 +656,19 @@ mod tests {
         }
     }
 
+    /// The convex loss at the loop's P, with the line search on it.
+    fn convex_eval(ase: &Ase) -> Evaluation {
+        let at = convex(ase.params());
+        let descent = descend(ase.params(), &at, ase.settings(), |p| Some(convex(p).loss));
+        Evaluation { at, descent }
+    }
+
+    /// A gradient, and a line search that accepts its first trial.
+    fn accepted(p: &Tunables, grad: ParamGradient, settings: &AseSettings) -> Descent {
+        let at = LossGradient { loss: 0.0, grad };
+        descend(p, &at, settings, |_| Some(f64::MIN))
+    }
+
     /// Answers with fixed advice and counts its calls.
     struct Fixed {
         calls: Cell<usize>,
@@ -548,18 +705,14 @@ mod tests {
         }
     }
 
-    /// Runs failing epochs with `loss` until the loop ends; the statuses.
-    fn fail_every_epoch(
-        ase: &mut Ase,
-        advisor: &dyn Advisor,
-        loss: impl Fn(&Tunables) -> LossGradient,
-    ) -> Vec<Status> {
+    /// Runs failing epochs on the convex loss until the loop ends; the statuses.
+    fn fail_every_epoch(ase: &mut Ase, advisor: &dyn Advisor) -> Vec<Status> {
         let f = failure(FailureKind::Stationary);
         let mut statuses = Vec::new();
         loop {
             let input = EpochInput {
                 failure: &f,
-                evaluation: loss(ase.params()),
+                evaluation: convex_eval(ase),
             };
             ase.next(&input, advisor).unwrap();
             let status = ase.record(Outcome::Failed(f.kind)).unwrap();
@@ -572,20 +725,52 @@ mod tests {
 
     #[test]
     fn ad_descends_monotonically_on_a_convex_loss() {
-        let s = AseSettings {
-            lr: 0.005,
-            ..settings(100, 100)
-        };
-        let mut ase = Ase::new(neupan(), LossWeights::default(), s).unwrap();
-        fail_every_epoch(&mut ase, &fixed(Err(AdvisorError("unused".into()))), convex);
+        let mut ase = Ase::new(neupan(), LossWeights::default(), settings(40, 100)).unwrap();
+        fail_every_epoch(&mut ase, &fixed(Err(AdvisorError("unused".into()))));
         let losses: Vec<f64> = ase.history().iter().map(|r| r.loss).collect();
-        assert!(losses.windows(2).all(|w| w[1] < w[0]), "{losses:?}");
-        assert!(
-            convex(ase.params()).loss < 1e-3 * losses[0],
-            "{:?}",
-            ase.params()
-        );
+        let kept = |r: &EpochRecord| r.reason.contains("P kept");
+        for (w, r) in losses.windows(2).zip(ase.history()) {
+            match kept(r) {
+                true => assert_eq!(w[1], w[0], "{}", r.reason),
+                false => assert!(w[1] < w[0], "{losses:?}"),
+            }
+        }
+        // Converged as far as the smallest trial step resolves (lr / 16 ≈ 2.5 %).
+        let last = convex(ase.params()).loss;
+        assert!(last < 1e-2 * losses[0], "{last} from {}", losses[0]);
         assert!(ase.history().iter().all(|r| r.kind == EpochKind::Ad));
+        // Large early steps: the first epoch moves η by the full first trial.
+        let first = ase.history()[0].params.eta;
+        assert!((first - 10.0 * (-0.4f64).exp()).abs() < 1e-9, "{first}");
+    }
+
+    #[test]
+    fn the_line_search_backtracks_until_the_loss_falls() {
+        let p = neupan();
+        let at = convex(&p);
+        let s = AseSettings::default();
+        // A loss that only falls for steps below 0.1 in ln η: two halvings of 0.4.
+        let mut asked = Vec::new();
+        let d = descend(&p, &at, &s, |t| {
+            asked.push(t.eta);
+            Some(if t.eta < 10.0 * (-0.1f64).exp() - 1e-9 {
+                1e9
+            } else {
+                0.0
+            })
+        });
+        assert_eq!(d.trials, 3, "{asked:?}");
+        assert!((d.step - 0.1).abs() < 1e-12);
+        assert_eq!(d.loss, 0.0);
+        // Nothing falls: P kept after every trial.
+        let none = descend(&p, &at, &s, |_| Some(at.loss));
+        assert_eq!(
+            (none.params, none.step, none.trials),
+            (p, 0.0, DESCENT_TRIALS)
+        );
+        // A trial that cannot be solved is refused, not accepted.
+        let unsolvable = descend(&p, &at, &s, |_| None);
+        assert_eq!(unsolvable.params, p);
     }
 
     #[test]
@@ -597,8 +782,14 @@ mod tests {
             eta: 0.0,
             d_max: -5.0,
         };
-        let next = ad_step(&p, &g, 0.01, 2.0);
-        assert!((next.q_s - (-0.01f64).exp()).abs() < 1e-12, "relative step");
+        let first = accepted(&p, g, &AseSettings::default()).params;
+        assert!((first.p_v - 0.4f64.exp()).abs() < 1e-12, "relative step");
+        assert!((first.q_s - (-0.4e-9f64).exp()).abs() < 1e-12, "normalised");
+        let wide = AseSettings {
+            lr: 1.0,
+            ..AseSettings::default()
+        };
+        let next = accepted(&p, g, &wide).params;
         assert!((next.p_v - 2.0).abs() < 1e-12, "trust region");
         assert_eq!(
             (next.eta, next.d_max, next.d_min),
@@ -618,9 +809,14 @@ mod tests {
             eta: -1e6,
             d_max: 0.0,
         };
+        let wide = AseSettings {
+            lr: 1.0,
+            step_max: 10.0,
+            ..AseSettings::default()
+        };
         let mut p = zero;
         for _ in 0..50 {
-            p = ad_step(&p, &up, 1.0, 10.0);
+            p = accepted(&p, up, &wide).params;
             for (i, id) in Tunables::IDS.iter().enumerate() {
                 let s = id.spec();
                 let v = p.to_array()[i];
@@ -641,7 +837,7 @@ mod tests {
         };
         let advisor = fixed(Ok(advice));
         let mut ase = Ase::new(neupan(), LossWeights::default(), settings(20, 5)).unwrap();
-        let statuses = fail_every_epoch(&mut ase, &advisor, convex);
+        let statuses = fail_every_epoch(&mut ase, &advisor);
         let il: Vec<usize> = ase
             .history()
             .iter()
@@ -656,7 +852,7 @@ mod tests {
         let f = failure(FailureKind::Stationary);
         let input = EpochInput {
             failure: &f,
-            evaluation: convex(ase.params()),
+            evaluation: convex_eval(&ase),
         };
         assert_eq!(ase.next(&input, &advisor), Err(AseError::Finished));
     }
@@ -668,7 +864,7 @@ mod tests {
         let f = failure(FailureKind::Stationary);
         let input = EpochInput {
             failure: &f,
-            evaluation: convex(&neupan()),
+            evaluation: convex_eval(&ase),
         };
         for _ in 0..2 {
             ase.next(&input, &advisor).unwrap();
@@ -690,7 +886,7 @@ mod tests {
     fn a_failing_advisor_falls_back_to_ad() {
         let advisor = fixed(Err(AdvisorError("model unreachable".into())));
         let mut ase = Ase::new(neupan(), LossWeights::default(), settings(20, 1)).unwrap();
-        fail_every_epoch(&mut ase, &advisor, convex);
+        fail_every_epoch(&mut ase, &advisor);
         let r = &ase.history()[1];
         assert_eq!(r.kind, EpochKind::Ad);
         assert!(r.reason.contains("model unreachable"), "{}", r.reason);
@@ -703,7 +899,7 @@ mod tests {
             reason: String::new(),
         };
         let mut ase = Ase::new(neupan(), LossWeights::default(), settings(3, 1)).unwrap();
-        fail_every_epoch(&mut ase, &fixed(Ok(nan)), convex);
+        fail_every_epoch(&mut ase, &fixed(Ok(nan)));
         assert!(ase.history()[1].reason.contains("NaN"), "refused advice");
         assert!(ase.params().eta.is_finite());
     }
@@ -724,8 +920,8 @@ mod tests {
         );
         let mut ase = Ase::new(neupan(), w, AseSettings::default()).unwrap();
         let f = failure(FailureKind::Collision);
-        let mut evaluation = convex(&neupan());
-        evaluation.grad.eta = f64::INFINITY;
+        let mut evaluation = convex_eval(&ase);
+        evaluation.at.grad.eta = f64::INFINITY;
         let input = EpochInput {
             failure: &f,
             evaluation,
@@ -742,8 +938,8 @@ mod tests {
     fn records_serialise_and_fit_a_statustext() {
         let mut ase = Ase::new(neupan(), LossWeights::default(), settings(20, 5)).unwrap();
         let f = failure(FailureKind::GoalTimeout);
-        let mut evaluation = convex(&neupan());
-        evaluation.loss = -123_456.789;
+        let mut evaluation = convex_eval(&ase);
+        evaluation.at.loss = -123_456.789;
         let input = EpochInput {
             failure: &f,
             evaluation,

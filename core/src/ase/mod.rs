@@ -19,7 +19,8 @@ pub mod failure;
 
 pub use advisor::{Advice, AdviceError, Advisor, AdvisorContext, AdvisorError, OfflineAdvisor};
 pub use epochs::{
-    Ase, AseError, AseSettings, Epoch, EpochInput, EpochKind, EpochRecord, Outcome, Status,
+    Ase, AseError, AseSettings, Descent, Epoch, EpochInput, EpochKind, EpochRecord, Evaluation,
+    Outcome, Status,
 };
 pub use failure::{Failure, FailureContext, FailureDetector, FailureKind, FailureThresholds};
 
