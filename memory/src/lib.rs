@@ -18,4 +18,4 @@ pub mod store;
 pub use describe::{SceneDescriber, SceneSummary};
 pub use entry::{CaptionEmbedding, Entry, Outcome};
 pub use recall::{Match, Recall, RecallConfig};
-pub use store::{Damage, DamageKind, Store, StoreError};
+pub use store::{Contents, Damage, DamageKind, Store, StoreError};

@@ -15,7 +15,11 @@
 //!   another process or this one — fails at once with [`StoreError::Locked`] instead of
 //!   waiting: two daemons sharing one memory is a configuration error to report, not to
 //!   queue behind. The lock is released when the store is dropped.
+//! - **Readers**: [`Store::read`] reads a file without locking or changing it (an operator
+//!   listing the memory of a running daemon); a record being appended meanwhile shows as a
+//!   torn tail.
 
+use serde::Serialize;
 use std::collections::HashMap;
 use std::fmt;
 use std::fs::{File, OpenOptions, TryLockError};
@@ -27,7 +31,8 @@ use crate::entry::{CaptionEmbedding, Entry};
 use crate::frame::{self, MAX_PAYLOAD, Scanned, VERSION};
 
 /// What kind of damage [`Store::open`] found.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum DamageKind {
     /// Bytes after the last intact record: a record torn by a crash (or corrupted). They
     /// are cut off before the next append.
@@ -40,7 +45,7 @@ pub enum DamageKind {
 }
 
 /// A byte range of the file that yielded no entry, as found by [`Store::open`].
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct Damage {
     /// What was wrong.
     pub kind: DamageKind,
@@ -109,6 +114,73 @@ impl std::error::Error for StoreError {
     }
 }
 
+/// The entries and damage of a store file, as read by [`Store::read`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Contents {
+    /// Every decoded entry, in file order.
+    pub entries: Vec<Entry>,
+    /// The byte ranges that yielded no entry, in file order.
+    pub damage: Vec<Damage>,
+    /// End of the last intact record [bytes]: where the next record goes.
+    valid_len: u64,
+    /// Whether bytes after `valid_len` must be cut off before the next append.
+    torn_tail: bool,
+}
+
+impl Contents {
+    /// Decodes the records of `bytes` (the file `path`); damage is logged as a warning.
+    fn parse(path: &Path, bytes: &[u8]) -> Contents {
+        let mut contents = Contents::default();
+        for scanned in frame::scan(bytes) {
+            contents.take(path, scanned);
+        }
+        contents
+    }
+
+    /// Files one scan result: an entry, or a damage note with its warning.
+    fn take(&mut self, path: &Path, scanned: Scanned<'_>) {
+        let (kind, start, end, why) = match scanned {
+            Scanned::Frame(f) => {
+                self.valid_len = f.end as u64;
+                let decoded = match f.version {
+                    VERSION => {
+                        serde_json::from_slice::<Entry>(f.payload).map_err(|e| e.to_string())
+                    }
+                    v => Err(format!("payload version {v}, this build reads {VERSION}")),
+                };
+                match decoded {
+                    Ok(entry) => {
+                        self.entries.push(entry);
+                        return;
+                    }
+                    Err(why) => (DamageKind::Undecodable, f.start, f.end, why),
+                }
+            }
+            Scanned::Garbage { start, end, tail } => {
+                if tail {
+                    self.torn_tail = true;
+                    let why = "torn or corrupt last record; cut off before the next append";
+                    (DamageKind::TornTail, start, end, why.to_owned())
+                } else {
+                    let why = "corrupt record; resynchronised on the next intact one";
+                    (DamageKind::Corrupt, start, end, why.to_owned())
+                }
+            }
+        };
+        tracing::warn!(
+            file = %path.display(),
+            start,
+            end,
+            "parameter memory: skipped bytes {start}..{end}: {why}"
+        );
+        self.damage.push(Damage {
+            kind,
+            start: start as u64,
+            end: end as u64,
+        });
+    }
+}
+
 /// The open parameter memory: every entry of the file in memory, the file locked for
 /// appending. Retrieval lives in the `recall` module ([`Store::recall`],
 /// [`Store::initial_params`]).
@@ -116,12 +188,7 @@ impl std::error::Error for StoreError {
 pub struct Store {
     path: PathBuf,
     file: File,
-    entries: Vec<Entry>,
-    damage: Vec<Damage>,
-    /// End of the last intact record [bytes]: where the next record goes.
-    valid_len: u64,
-    /// Whether bytes after `valid_len` must be cut off before the next append.
-    torn_tail: bool,
+    contents: Contents,
     /// Captions of entries from another embedder, re-embedded by the embedder of a query:
     /// entry index → embedding.
     pub(crate) reembedded: Mutex<HashMap<usize, CaptionEmbedding>>,
@@ -159,63 +226,28 @@ impl Store {
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes)
             .map_err(|e| io_err(bytes.len() as u64, "read", e))?;
-
-        let mut store = Store {
+        Ok(Store {
+            contents: Contents::parse(&path, &bytes),
             path,
             file,
-            entries: Vec::new(),
-            damage: Vec::new(),
-            valid_len: 0,
-            torn_tail: false,
             reembedded: Mutex::new(HashMap::new()),
-        };
-        for scanned in frame::scan(&bytes) {
-            store.take(scanned);
-        }
-        Ok(store)
+        })
     }
 
-    /// Files one scan result: an entry, or a damage note with its warning.
-    fn take(&mut self, scanned: Scanned<'_>) {
-        let (kind, start, end, why) = match scanned {
-            Scanned::Frame(f) => {
-                self.valid_len = f.end as u64;
-                let decoded = match f.version {
-                    VERSION => {
-                        serde_json::from_slice::<Entry>(f.payload).map_err(|e| e.to_string())
-                    }
-                    v => Err(format!("payload version {v}, this build reads {VERSION}")),
-                };
-                match decoded {
-                    Ok(entry) => {
-                        self.entries.push(entry);
-                        return;
-                    }
-                    Err(why) => (DamageKind::Undecodable, f.start, f.end, why),
-                }
-            }
-            Scanned::Garbage { start, end, tail } => {
-                if tail {
-                    self.torn_tail = true;
-                    let why = "torn or corrupt last record; cut off before the next append";
-                    (DamageKind::TornTail, start, end, why.to_owned())
-                } else {
-                    let why = "corrupt record; resynchronised on the next intact one";
-                    (DamageKind::Corrupt, start, end, why.to_owned())
-                }
-            }
-        };
-        tracing::warn!(
-            file = %self.path.display(),
-            start,
-            end,
-            "parameter memory: skipped bytes {start}..{end}: {why}"
-        );
-        self.damage.push(Damage {
-            kind,
-            start: start as u64,
-            end: end as u64,
-        });
+    /// Reads the store file at `path` without locking, creating or changing it: what an
+    /// operator lists while a daemon holds the store. Damage is reported as by
+    /// [`Store::open`]; a record being appended while this reads is a torn tail here.
+    ///
+    /// Errors: [`StoreError::Io`] if the file cannot be read (a missing file included).
+    pub fn read(path: impl AsRef<Path>) -> Result<Contents, StoreError> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|source| StoreError::Io {
+            path: path.to_path_buf(),
+            offset: 0,
+            action: "read",
+            source,
+        })?;
+        Ok(Contents::parse(path, &bytes))
     }
 
     /// Appends `entry` durably: one record written with a single `write_all`, then
@@ -234,10 +266,10 @@ impl Store {
             return Err(self.encode_err(reason));
         }
         let record = frame::encode(&payload);
-        if self.torn_tail {
+        if self.contents.torn_tail {
             self.cut_back()
                 .map_err(|e| self.io_err("truncate the torn tail", e))?;
-            self.torn_tail = false;
+            self.contents.torn_tail = false;
         }
         if let Err(e) = self
             .file
@@ -245,24 +277,24 @@ impl Store {
             .and_then(|()| self.file.sync_data())
         {
             // Leave no partial record behind; if even that fails, open() will skip it.
-            self.torn_tail = self.cut_back().is_err();
+            self.contents.torn_tail = self.cut_back().is_err();
             return Err(self.io_err("append", e));
         }
-        self.valid_len += record.len() as u64;
-        self.entries.push(entry);
+        self.contents.valid_len += record.len() as u64;
+        self.contents.entries.push(entry);
         Ok(())
     }
 
     /// Truncates the file to the end of its last intact record and syncs.
     fn cut_back(&self) -> io::Result<()> {
-        self.file.set_len(self.valid_len)?;
+        self.file.set_len(self.contents.valid_len)?;
         self.file.sync_data()
     }
 
     fn io_err(&self, action: &'static str, source: io::Error) -> StoreError {
         StoreError::Io {
             path: self.path.clone(),
-            offset: self.valid_len,
+            offset: self.contents.valid_len,
             action,
             source,
         }
@@ -277,13 +309,13 @@ impl Store {
 
     /// Every decoded entry, in file (append) order.
     pub fn entries(&self) -> &[Entry] {
-        &self.entries
+        &self.contents.entries
     }
 
     /// The damage [`Store::open`] found and skipped, in file order (empty for a healthy
     /// file). A [`DamageKind::TornTail`] stays listed after the next append has cut it off.
     pub fn damage(&self) -> &[Damage] {
-        &self.damage
+        &self.contents.damage
     }
 
     /// The store file.

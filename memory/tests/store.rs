@@ -1,5 +1,5 @@
 //! The store file: round trip, crash safety at every byte of the last record, corruption
-//! in the middle, the writer lock, errors that name the file.
+//! in the middle, the writer lock, readers beside a writer, errors that name the file.
 
 mod common;
 
@@ -125,6 +125,35 @@ fn a_second_open_fails_to_lock_until_the_first_is_dropped() {
     }
     drop(first);
     Store::open(&path).unwrap();
+}
+
+#[test]
+fn a_reader_sees_a_locked_store_and_its_damage_without_changing_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (all, ends, bytes) = written(dir.path(), 3);
+    let path = dir.path().join("torn.serp");
+    let cut = ends[1] as usize + 5;
+    std::fs::write(&path, &bytes[..cut]).unwrap();
+    let _writer = Store::open(&path).unwrap();
+    let read = Store::read(&path).unwrap();
+    assert_eq!(read.entries, &all[..2]);
+    let torn = Damage {
+        kind: DamageKind::TornTail,
+        start: ends[1],
+        end: cut as u64,
+    };
+    assert_eq!(read.damage, [torn]);
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        &bytes[..cut],
+        "left as it was"
+    );
+    let missing = Store::read(dir.path().join("none.serp")).unwrap_err();
+    assert!(missing.to_string().contains("none.serp"), "{missing}");
+    assert!(
+        !dir.path().join("none.serp").exists(),
+        "a reader creates nothing"
+    );
 }
 
 #[test]
