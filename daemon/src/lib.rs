@@ -8,6 +8,7 @@
 pub mod config;
 pub mod control;
 pub mod control_socket;
+pub mod course;
 pub mod daemon;
 pub mod demo;
 pub mod dump;

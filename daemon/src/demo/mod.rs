@@ -23,11 +23,13 @@ mod track;
 mod wiring;
 
 pub use events::{EventTap, init_logging};
+pub(crate) use setup::Setup;
+#[cfg(test)]
+pub(crate) use wiring::SIM_CONFIG;
 
 use crate::daemon::RunError;
 use crate::state::NavKind;
 use report::{Report, banner, prepare_report, summary, write_outputs};
-use setup::Setup;
 use sim::{SimProcess, find_sim};
 use std::fmt;
 use std::io::{self, Write as _};
@@ -72,7 +74,8 @@ fn mavlink_address(s: &str) -> Result<String, String> {
         .map_err(|e| e.to_string())
 }
 
-fn finite(s: &str) -> Result<f64, String> {
+/// A command-line number that must be finite.
+pub(crate) fn finite(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
         _ => Err(format!("{s:?} is not a finite number")),

@@ -17,19 +17,33 @@ const BUILT_IN_GOAL: Goal = Goal {
 };
 
 /// The scenario and goal of a run, resolved from the command line.
-pub(super) struct Setup {
-    pub(super) scenario: Scenario,
+pub(crate) struct Setup {
+    pub(crate) scenario: Scenario,
     /// The scenario file as named in messages and the report.
-    pub(super) file: String,
+    pub(crate) file: String,
     /// The user's file; `None` for the built-in scenario.
     path: Option<PathBuf>,
     /// The goal to set; `None` with `--no-goal`.
-    pub(super) goal: Option<Goal>,
+    pub(crate) goal: Option<Goal>,
 }
 
 impl Setup {
     pub(super) fn resolve(options: &Options) -> Result<Setup, DemoError> {
-        let (scenario, path) = match &options.scenario {
+        Setup::new(
+            options.scenario.as_deref(),
+            options.goal.as_deref(),
+            options.no_goal,
+        )
+    }
+
+    /// The scenario file `scenario` (default: the built-in corridor) and the goal `goal`
+    /// (X Y [m]; the corridor's by default; required with a file unless `no_goal`).
+    pub(crate) fn new(
+        scenario: Option<&Path>,
+        goal: Option<&[f64]>,
+        no_goal: bool,
+    ) -> Result<Setup, DemoError> {
+        let (scenario, path) = match scenario {
             None => (
                 Scenario::from_toml(BUILT_IN_SCENARIO, BUILT_IN_FILE)
                     .map_err(|e| DemoError::Setup(e.to_string()))?,
@@ -37,13 +51,13 @@ impl Setup {
             ),
             Some(p) => (
                 Scenario::load(p).map_err(|e| DemoError::Usage(e.to_string()))?,
-                Some(p.clone()),
+                Some(p.to_path_buf()),
             ),
         };
         let file = path
             .as_ref()
             .map_or(BUILT_IN_FILE.to_owned(), |p| p.display().to_string());
-        let goal = match (options.goal.as_deref(), options.no_goal, &path) {
+        let goal = match (goal, no_goal, &path) {
             (_, true, _) => None,
             (Some(&[x, y]), false, _) => Some(Goal { x, y, yaw: None }),
             (Some(other), false, _) => {

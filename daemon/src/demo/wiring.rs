@@ -3,21 +3,17 @@
 
 use super::DemoError;
 use super::setup::Setup;
-use crate::config::{BaseConfig, Config, MapConfig};
-use crate::state::Goal;
-use nalgebra::Vector2;
-use serp_sim::scenario::Scenario;
+use crate::config::{BaseConfig, Config};
+use crate::course::covering;
 use std::io;
 use std::net::{Ipv4Addr, SocketAddr, UdpSocket};
 use std::path::Path;
 use tracing::info;
 
 /// The daemon's configuration for the simulator.
-const SIM_CONFIG: &str = include_str!("../../../config/sim.toml");
+pub(crate) const SIM_CONFIG: &str = include_str!("../../../config/sim.toml");
 /// How the embedded configuration is named in errors.
 const SIM_CONFIG_FILE: &str = "config/sim.toml (built in)";
-/// Free space kept around the scenario's walls, start and goal in the daemon's map [m].
-const MAP_MARGIN: f64 = 2.0;
 
 /// The CAN bus between the daemon and serp-sim.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -139,29 +135,11 @@ pub(super) fn daemon_config(
     Config::parse(&config.to_toml(), "the demo's daemon configuration").map_err(invalid)
 }
 
-/// `map` grown to hold the scenario's walls, start and goal with [`MAP_MARGIN`] around them.
-fn covering(map: MapConfig, scenario: &Scenario, goal: Option<Goal>) -> MapConfig {
-    let (mut lo, mut hi) = (map.origin, [0, 1].map(|i| map.origin[i] + map.size[i]));
-    let walls = scenario.world.segments().iter().flat_map(|s| [s.a, s.b]);
-    let start = Vector2::new(scenario.start.x, scenario.start.y);
-    let goal = goal.map(|g| Vector2::new(g.x, g.y));
-    for p in walls.chain([start]).chain(goal) {
-        for i in 0..2 {
-            lo[i] = lo[i].min(p[i] - MAP_MARGIN);
-            hi[i] = hi[i].max(p[i] + MAP_MARGIN);
-        }
-    }
-    MapConfig {
-        origin: lo,
-        size: [hi[0] - lo[0], hi[1] - lo[1]],
-        ..map
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::demo::testing::corridor;
+    use crate::state::Goal;
 
     #[test]
     fn the_daemon_config_is_sim_toml_with_the_run_s_wires() {
