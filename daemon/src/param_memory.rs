@@ -7,9 +7,15 @@
 //! deterministic [`HashEmbedder`] (cheap enough for the control thread). The store is
 //! `serp_memory`'s crash-safe append-only file, locked so that one daemon owns it; appends
 //! (with their fsync) run on a thread of their own, never on the control thread.
+//!
+//! The same captions fill the memory off the robot: `serpd memory memorize` captions the
+//! failures of a simulated drive with [`ParamMemory::scene`], exactly as the daemon does at a
+//! failure, and `serpd memory import` embeds the captions of a field dump's episodes with
+//! [`ParamMemory::captioned`]; both write with [`ParamMemory::add`].
 
 use nalgebra::Vector2;
 use serp_core::ase::Tunables;
+use serp_core::footprint::Footprint;
 use serp_core::kinematics::Pose;
 use serp_core::sensitivity::LossWeights;
 use serp_embed::HashEmbedder;
@@ -38,6 +44,37 @@ pub struct Recalled {
     pub weights: LossWeights,
     /// Cosine similarity of the two captions' embeddings.
     pub similarity: f32,
+}
+
+/// What a run in a scene ended with, to be remembered there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Record {
+    /// P that was used.
+    pub params: Tunables,
+    /// The loss weights that were used.
+    pub weights: LossWeights,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Where the record comes from: `"ase"`, `"memorize"`, `"import:<file>"`.
+    pub source: String,
+    /// When it ended [unix seconds, UTC].
+    pub time_unix_s: u64,
+}
+
+/// Now [unix seconds, UTC] (0 for a clock before 1970).
+pub fn now_unix_s() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
+}
+
+/// Width of `footprint` across its heading [m]: what captions compare gaps with.
+pub fn footprint_width(footprint: &Footprint) -> f64 {
+    let ys = footprint.vertices().iter().map(|v| v.y);
+    let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
+        (lo.min(y), hi.max(y))
+    });
+    if hi > lo { hi - lo } else { 0.0 }
 }
 
 /// The store, the captioner and the embedder.
@@ -84,7 +121,11 @@ impl ParamMemory {
                 [c * dx + s * dy, -s * dx + c * dy]
             })
             .collect();
-        let caption = self.describer.describe(&body, width, speed);
+        self.captioned(pose, self.describer.describe(&body, width, speed))
+    }
+
+    /// The scene at `pose` that `caption` describes (embedded here).
+    pub fn captioned(&self, pose: Pose, caption: String) -> Result<Scene, String> {
         let embedding =
             CaptionEmbedding::of(&caption, &self.embedder).map_err(|e| e.to_string())?;
         Ok(Scene {
@@ -108,21 +149,18 @@ impl ParamMemory {
     /// Remembers that `params` with `weights` were verified in `scene` after `epochs`
     /// epochs; written on a thread of its own (errors are logged).
     pub fn remember(&self, scene: &Scene, params: Tunables, weights: LossWeights, epochs: usize) {
-        let entry = Entry {
-            time_unix_s: SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
-            robot_id: self.robot_id.clone(),
-            pose: scene.pose,
-            caption: scene.caption.clone(),
-            params,
-            loss_weights: weights,
-            outcome: Outcome::Verified {
-                epochs: u32::try_from(epochs).unwrap_or(u32::MAX),
+        let entry = self.entry(
+            scene,
+            Record {
+                params,
+                weights,
+                outcome: Outcome::Verified {
+                    epochs: u32::try_from(epochs).unwrap_or(u32::MAX),
+                },
+                source: "ase".into(),
+                time_unix_s: now_unix_s(),
             },
-            source: "ase".into(),
-            embedding: scene.embedding.clone(),
-        };
+        );
         let store = self.store.clone();
         let spawned = std::thread::Builder::new()
             .name("serpd-memory".into())
@@ -134,5 +172,78 @@ impl ParamMemory {
         if let Err(e) = spawned {
             warn!(error = %e, "parameter memory: no thread to write");
         }
+    }
+
+    /// Appends `record` for `scene` now (durably, on this thread), unless an entry with the
+    /// same caption, parameters and source is there already: `Ok(false)` then.
+    pub fn add(&self, scene: &Scene, record: Record) -> Result<bool, String> {
+        let mut store = crate::state::lock(&self.store);
+        let present = store.entries().iter().any(|e| {
+            e.caption == scene.caption && e.params == record.params && e.source == record.source
+        });
+        if present {
+            return Ok(false);
+        }
+        store
+            .append(self.entry(scene, record))
+            .map_err(|e| e.to_string())?;
+        Ok(true)
+    }
+
+    fn entry(&self, scene: &Scene, record: Record) -> Entry {
+        Entry {
+            time_unix_s: record.time_unix_s,
+            robot_id: self.robot_id.clone(),
+            pose: scene.pose,
+            caption: scene.caption.clone(),
+            params: record.params,
+            loss_weights: record.weights,
+            outcome: record.outcome,
+            source: record.source,
+            embedding: scene.embedding.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn add_skips_an_entry_already_there_and_what_it_adds_is_recalled() {
+        let dir = tempfile::tempdir().unwrap();
+        let memory = ParamMemory::open(&dir.path().join("m.mem"), "r").unwrap();
+        let caption = "narrow corridor 1.6 m wide; clear ahead; speed 0.8 m/s";
+        let scene = memory
+            .captioned(Pose::new(1.0, 2.0, 0.5), caption.into())
+            .unwrap();
+        let record = Record {
+            params: Tunables {
+                eta: 0.3,
+                ..Tunables::default()
+            },
+            weights: LossWeights::default(),
+            outcome: Outcome::Verified { epochs: 0 },
+            source: "memorize".into(),
+            time_unix_s: 7,
+        };
+        assert_eq!(memory.add(&scene, record.clone()), Ok(true));
+        assert_eq!(
+            memory.add(&scene, record.clone()),
+            Ok(false),
+            "same caption, P, source"
+        );
+        let elsewhere = Record {
+            source: "import:d.json".into(),
+            ..record.clone()
+        };
+        assert_eq!(memory.add(&scene, elsewhere), Ok(true));
+        let recalled = memory.recall(&scene).unwrap();
+        assert_eq!(recalled.params, record.params);
+        assert!(recalled.similarity > 0.999, "{}", recalled.similarity);
+        let store = crate::state::lock(&memory.store);
+        let entry = &store.entries()[0];
+        assert_eq!((entry.time_unix_s, entry.robot_id.as_str()), (7, "r"));
+        assert_eq!((entry.pose, entry.caption.as_str()), (scene.pose, caption));
     }
 }

@@ -32,10 +32,10 @@
 //! scene.
 
 use crate::events::Severity;
-use crate::param_memory::{ParamMemory, Scene};
+use crate::param_memory::{ParamMemory, Scene, footprint_width};
 use crate::state::{Goal, Shared, lock};
 use nalgebra::Vector2;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serp_core::ase::failure::Sample;
 use serp_core::ase::{
     Advisor, AdvisorContext, AdvisorError, Ase, AseError, AseSettings, Epoch, EpochInput,
@@ -57,7 +57,7 @@ pub const EPISODES_KEPT: usize = 16;
 const HISTORY_TICKS: usize = 250;
 
 /// How an episode ended.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EpisodeEnd {
     /// Still running.
@@ -94,6 +94,9 @@ pub struct EpisodeReport {
     pub goal: Goal,
     /// The failure that started it, in words.
     pub failure: String,
+    /// Where the robot was at that failure (world frame) [m, m, rad]: where the scene was
+    /// captioned. Dumps of older versions lack it.
+    pub pose: Pose,
     /// The scene caption at the first failure (with a parameter memory).
     pub scene: Option<String>,
     /// Parameters recalled from the memory for that scene, and the similarity.
@@ -278,7 +281,7 @@ impl Recovery {
             episodes: 0,
             origin: Instant::now(),
             memory,
-            width: footprint_width(mpc),
+            width: footprint_width(&mpc.robot().footprint),
         })
     }
 
@@ -456,6 +459,7 @@ impl Recovery {
             started: crate::dump::rfc3339(SystemTime::now()),
             goal,
             failure: failure.summary(),
+            pose: failure.context.tick.pose,
             scene: None,
             recalled: None,
             initial: Tunables::of(&p0),
@@ -599,15 +603,6 @@ impl Recovery {
         self.detector.begin(r.params);
         Some(Verdict::Drive)
     }
-}
-
-/// Width of the robot's footprint across its heading [m].
-fn footprint_width(mpc: &Mpc) -> f64 {
-    let ys = mpc.robot().footprint.vertices().iter().map(|v| v.y);
-    let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
-        (lo.min(y), hi.max(y))
-    });
-    if hi > lo { hi - lo } else { 0.0 }
 }
 
 /// Copies the outcomes core recorded into the log and sets how the episode stands.
