@@ -117,6 +117,11 @@ impl Course {
         Ok(path)
     }
 
+    /// Time to drive `path` at the cruise speed [s].
+    pub fn cruise_time(&self, path: &[Vector2<f64>]) -> f64 {
+        length(path) / self.ref_speed
+    }
+
     /// The lidar scan at `pose`, in the world frame [m] (what the control loop holds).
     pub fn scan(&self, pose: Pose) -> Vec<Vector2<f64>> {
         let mut lidar = self.lidar.clone();
@@ -152,6 +157,27 @@ impl Course {
             sensing_range: self.sensing_range,
         }
     }
+}
+
+/// Length of the polyline `path` [m].
+pub fn length(path: &[Vector2<f64>]) -> f64 {
+    path.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
+/// The first `length` [m] of the polyline `path` (all of it if shorter).
+pub fn truncate(path: &[Vector2<f64>], length: f64) -> Vec<Vector2<f64>> {
+    let mut out = path.first().copied().into_iter().collect::<Vec<_>>();
+    let mut left = length;
+    for w in path.windows(2) {
+        let step = (w[1] - w[0]).norm();
+        if step >= left {
+            out.push(w[0] + (w[1] - w[0]) * (left / step));
+            break;
+        }
+        out.push(w[1]);
+        left -= step;
+    }
+    out
 }
 
 /// The solid segments and objects of `world` as points every [`POINT_SPACING`] [m].
@@ -249,6 +275,18 @@ mod tests {
         let t = (12.0 - at_door[0].x) / (at_door[1].x - at_door[0].x);
         let y = at_door[0].y + t * (at_door[1].y - at_door[0].y);
         assert!(y.abs() < 0.2, "through the 1.2 m door: y = {y}");
+    }
+
+    #[test]
+    fn a_path_is_cut_at_a_length_along_it() {
+        let path = [(0.0, 0.0), (3.0, 0.0), (3.0, 4.0)].map(|(x, y)| Vector2::new(x, y));
+        assert_eq!(length(&path), 7.0);
+        assert_eq!(
+            truncate(&path, 5.0),
+            [path[0], path[1], Vector2::new(3.0, 2.0)]
+        );
+        assert_eq!(truncate(&path, 9.0), path);
+        assert_eq!(truncate(&path, 3.0), path[..2]);
     }
 
     #[test]

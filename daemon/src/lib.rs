@@ -13,6 +13,7 @@ pub mod daemon;
 pub mod demo;
 pub mod dump;
 pub mod events;
+pub mod memorize;
 pub mod navigator;
 pub mod operator;
 pub mod param_memory;
