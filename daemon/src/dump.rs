@@ -74,6 +74,31 @@ pub fn rfc3339(time: SystemTime) -> String {
     )
 }
 
+/// The time an [`rfc3339`] text stands for [unix seconds]; `None` for any other text
+/// (another layout, an impossible date, a time before 1970).
+pub fn parse_rfc3339(text: &str) -> Option<u64> {
+    let field = |from: usize, to: usize| text.get(from..to)?.parse::<u64>().ok();
+    let (year, month, day) = (field(0, 4)?, field(5, 7)?, field(8, 10)?);
+    let (hour, minute, second) = (field(11, 13)?, field(14, 16)?, field(17, 19)?);
+    let days = civil_days(year, month, day)?;
+    let secs = days * 86_400 + hour * 3600 + minute * 60 + second;
+    (rfc3339(UNIX_EPOCH + std::time::Duration::from_secs(secs)) == text).then_some(secs)
+}
+
+/// Days since 1970-01-01 of a proleptic Gregorian date from 1970 on (H. Hinnant's
+/// `days_from_civil`); `None` for a month outside 1–12, day 0 or a year before 1970.
+fn civil_days(year: u64, month: u64, day: u64) -> Option<u64> {
+    if !(1..=12).contains(&month) || day == 0 || year < 1970 {
+        return None;
+    }
+    let y = if month <= 2 { year - 1 } else { year };
+    let (era, yoe) = (y / 400, y % 400);
+    let mp = if month > 2 { month - 3 } else { month + 9 };
+    let doy = (153 * mp + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    Some(era * 146_097 + doe - 719_468)
+}
+
 /// Proleptic Gregorian (year, month, day) of a day count since 1970-01-01 (H. Hinnant's
 /// `civil_from_days`, for days ≥ 0).
 fn civil_date(days: u64) -> (u64, u64, u64) {
@@ -865,6 +890,27 @@ mod tests {
             rfc3339(UNIX_EPOCH - Duration::from_secs(5)),
             "1970-01-01T00:00:00Z"
         );
+        for s in [
+            0,
+            951_782_400,
+            1_709_251_199,
+            4_107_542_400,
+            253_402_300_799,
+        ] {
+            assert_eq!(parse_rfc3339(&at(s)), Some(s));
+        }
+        for bad in [
+            "2024-02-30T00:00:00Z",
+            "2024-13-01T00:00:00Z",
+            "2024-02-29 23:59:59Z",
+            "2024-02-29T23:59:60Z",
+            "2024-02-29T23:59:59",
+            "1969-12-31T23:59:59Z",
+            "+024-02-29T23:59:59Z",
+            "",
+        ] {
+            assert_eq!(parse_rfc3339(bad), None, "{bad}");
+        }
     }
 
     #[test]

@@ -14,6 +14,7 @@ pub mod demo;
 pub mod dump;
 pub mod events;
 pub mod memorize;
+pub mod memory_import;
 pub mod navigator;
 pub mod operator;
 pub mod param_memory;

@@ -381,8 +381,8 @@ impl fmt::Display for Memorized {
         let written = self.written();
         write!(
             f,
-            "memorize: {end} after {} failures; {written} entries written, {} already \
-             remembered; {} runs in {:.1} s",
+            "memorize: {end}; failures {}, entries written {written}, already remembered {}, \
+             runs {} in {:.1} s",
             self.failures.len(),
             self.failures.len() - written,
             self.runs,
