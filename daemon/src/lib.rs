@@ -15,6 +15,7 @@ pub mod dump;
 pub mod events;
 pub mod memorize;
 pub mod memory_import;
+pub mod memory_list;
 pub mod navigator;
 pub mod operator;
 pub mod param_memory;

@@ -32,7 +32,7 @@ pub use grid::{Choice, Grid, Trial};
 
 use crate::config::Config;
 use crate::course::{Course, truncate};
-use crate::param_memory::{ParamMemory, Record, footprint_width, now_unix_s};
+use crate::param_memory::{ParamMemory, Record, footprint_width, now_unix_s, params_text};
 use crate::state::Goal;
 use nalgebra::Vector2;
 use serp_core::ase::episode::{self, Attempt};
@@ -323,14 +323,6 @@ fn parallel<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R>
 
 fn xy(pose: Pose) -> Vector2<f64> {
     Vector2::new(pose.x, pose.y)
-}
-
-/// `q_s … p_v … η … d_max …` of `p`, for progress lines.
-fn params_text(p: &Tunables) -> String {
-    format!(
-        "q_s {:.3} p_v {:.3} η {:.3} d_max {:.2}",
-        p.q_s, p.p_v, p.eta, p.d_max
-    )
 }
 
 impl fmt::Display for FailureReport {

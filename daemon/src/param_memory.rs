@@ -68,6 +68,20 @@ pub fn now_unix_s() -> u64 {
         .map_or(0, |d| d.as_secs())
 }
 
+/// `p` in one line for people, `q_s 1 p_v 0.3162 eta 10 d_max 1 d_min 0.1` (at most four
+/// decimals).
+pub fn params_text(p: &Tunables) -> String {
+    let values = Tunables::IDS.iter().zip(p.to_array());
+    let fields: Vec<String> = values
+        .map(|(id, v)| {
+            let text = format!("{v:.4}");
+            let short = text.trim_end_matches('0').trim_end_matches('.');
+            format!("{} {short}", id.spec().key)
+        })
+        .collect();
+    fields.join(" ")
+}
+
 /// Width of `footprint` across its heading [m]: what captions compare gaps with.
 pub fn footprint_width(footprint: &Footprint) -> f64 {
     let ys = footprint.vertices().iter().map(|v| v.y);
@@ -245,5 +259,18 @@ mod tests {
         let entry = &store.entries()[0];
         assert_eq!((entry.time_unix_s, entry.robot_id.as_str()), (7, "r"));
         assert_eq!((entry.pose, entry.caption.as_str()), (scene.pose, caption));
+    }
+
+    #[test]
+    fn parameters_read_in_one_short_line() {
+        let p = Tunables {
+            p_v: 0.316_227_766,
+            eta: 10.0,
+            ..Tunables::default()
+        };
+        assert_eq!(
+            params_text(&p),
+            "q_s 1 p_v 0.3162 eta 10 d_max 0.5 d_min 0.1"
+        );
     }
 }
