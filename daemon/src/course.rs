@@ -110,7 +110,8 @@ impl Course {
             .plan(&self.grid, from, to, &mut path)
             .map_err(|e| {
                 format!(
-                    "no global path from ({:.2}, {:.2}) to ({:.2}, {:.2}): {e}",
+                    "no global path from ({:.2}, {:.2}) to ({:.2}, {:.2}) in the world after \
+                     the scenario's events: {e}",
                     from.x, from.y, to.x, to.y
                 )
             })?;

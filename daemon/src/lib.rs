@@ -1,7 +1,9 @@
 //! serpd: the companion daemon that drives a base with serp's planner.
 //!
 //! The operator runs `serpd run --config PATH` on the robot; `serpd demo` runs it against the
-//! simulator. Tasks: the [`control`] loop (50 Hz), the navigator (global path), the operator
+//! simulator; `serpd memory …` ([`memory_cli`]) fills the parameter memory from simulated
+//! drives ([`memorize`], on a [`course`]) and field dumps ([`memory_import`]) and lists it
+//! ([`memory_list`]). Tasks: the [`control`] loop (50 Hz), the navigator (global path), the operator
 //! link (MAVLink), the perception feed receiver and the base watcher; they share
 //! [`state::Shared`]. Motion reaches the base only through [`safety::Safety`].
 
@@ -14,6 +16,7 @@ pub mod demo;
 pub mod dump;
 pub mod events;
 pub mod memorize;
+pub mod memory_cli;
 pub mod memory_import;
 pub mod memory_list;
 pub mod navigator;

@@ -18,10 +18,22 @@
 //!             [--timeout SECONDS]  the daemon against serp-sim, with a report and a plot
 //! ```
 //!
-//! Exit codes: 0 after a clean shutdown (SIGINT/SIGTERM), a passing check or a demo that
-//! reached its goal without a collision; 2 for a bad command line, configuration or scenario
-//! (the message names the file, line and key); 1 when the daemon could not run (base,
-//! sockets), a task it depends on ended, or a demo did not reach its goal.
+//! The parameter memory (`[ase] memory`, or `--store FILE`), off the robot:
+//!
+//! ```text
+//! serpd memory memorize [--config PATH] [--scenario PATH] [--goal X Y] [--points N] [--store FILE]
+//!                       drive a scenario in process with the config's P⁽⁰⁾; at each failure
+//!                       sweep N³ (q_s, p_v, η) from there, remember the P that gets through
+//! serpd memory import DUMP.json [--store FILE] [--config PATH]
+//!                       remember the verified, captioned episodes of a JSON field dump
+//! serpd memory list [--store FILE] [--config PATH] [--format text|json]
+//! ```
+//!
+//! Exit codes: 0 after a clean shutdown (SIGINT/SIGTERM), a passing check, a demo that
+//! reached its goal without a collision, or a memory command that ran; 2 for a bad command
+//! line, configuration, scenario or dump (the message names the file, line and key, or the
+//! JSON path); 1 when the daemon could not run (base, sockets), a task it depends on ended, a
+//! demo did not reach its goal, or a memory command could not use its store.
 
 use clap::{Parser, Subcommand};
 use serp_core::params::PlannerParams;
@@ -29,6 +41,7 @@ use serpd::config::{self, Config, LogFormat};
 use serpd::control_socket::{self, ClientError, Request};
 use serpd::demo;
 use serpd::dump::{self, DumpInfo};
+use serpd::memory_cli::{self, MemoryCommand};
 use std::path::Path;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -89,6 +102,11 @@ enum Command {
     /// Run the daemon against serp-sim: set a goal, follow the run, write a JSON report and
     /// a PNG of it. Exit code 0 if the goal was reached without a collision.
     Demo(demo::Options),
+    /// Fill or inspect the parameter memory (`[ase] memory`).
+    Memory {
+        #[command(subcommand)]
+        action: MemoryCommand,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -142,6 +160,16 @@ fn main() -> ExitCode {
         }),
         Command::Params { action } => params(action),
         Command::Demo(options) => run_demo(options, cli.log_format),
+        Command::Memory { action } => {
+            serp_hal::logging::init(cli.log_format == Some(LogFormat::Json));
+            match memory_cli::run(action) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("serpd memory: {e}");
+                    ExitCode::from(e.exit_code())
+                }
+            }
+        }
     }
 }
 

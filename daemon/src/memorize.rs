@@ -26,14 +26,13 @@
 //! An entry with the caption, P and source of one already in the store is not written again,
 //! so memorizing the same course twice adds nothing.
 
-mod grid;
-
-pub use grid::{Choice, Grid, Trial};
+pub mod grid;
 
 use crate::config::Config;
 use crate::course::{Course, truncate};
 use crate::param_memory::{ParamMemory, Record, footprint_width, now_unix_s, params_text};
 use crate::state::Goal;
+use grid::{Choice, Grid, Trial};
 use nalgebra::Vector2;
 use serp_core::ase::episode::{self, Attempt};
 use serp_core::ase::{Failure, FailureDetector, FailureKind, FailureThresholds, Tunables};

@@ -87,6 +87,27 @@ pub struct Imported {
     pub no_pose: usize,
 }
 
+/// Why an import did not complete.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ImportError {
+    /// The dump cannot be read or is malformed (names the file and what is wrong); nothing
+    /// was written.
+    Dump(String),
+    /// The store cannot be opened or appended to; entries appended before stay (a repeated
+    /// import skips them).
+    Store(String),
+}
+
+impl fmt::Display for ImportError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ImportError::Dump(e) | ImportError::Store(e) => f.write_str(e),
+        }
+    }
+}
+
+impl std::error::Error for ImportError {}
+
 /// One entry to append, checked.
 struct Pending {
     pose: Pose,
@@ -95,23 +116,22 @@ struct Pending {
 }
 
 /// Imports the dump at `dump` into the store at `store` (see the module doc).
-pub fn import(dump: &Path, store: &Path) -> Result<Imported, String> {
+pub fn import(dump: &Path, store: &Path) -> Result<Imported, ImportError> {
     let file = dump.file_name().map_or_else(
         || dump.display().to_string(),
         |n| n.to_string_lossy().into(),
     );
-    let text = std::fs::read_to_string(dump)
-        .map_err(|e| format!("{}: cannot read: {e}", dump.display()))?;
-    let (robot_id, pending, mut done) =
-        check(&text, &file).map_err(|e| format!("{}: {e}", dump.display()))?;
-    let memory = ParamMemory::open(store, &robot_id)?;
+    let bad = |e: String| ImportError::Dump(format!("{}: {e}", dump.display()));
+    let text = std::fs::read_to_string(dump).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let (robot_id, pending, mut done) = check(&text, &file).map_err(bad)?;
+    let memory = ParamMemory::open(store, &robot_id).map_err(ImportError::Store)?;
     let scenes: Vec<Scene> = pending
         .iter()
         .map(|p| memory.captioned(p.pose, p.caption.clone()))
         .collect::<Result<_, _>>()
-        .map_err(|e| format!("{}: a caption does not embed: {e}", dump.display()))?;
+        .map_err(|e| bad(format!("a caption does not embed: {e}")))?;
     for (p, scene) in pending.into_iter().zip(&scenes) {
-        if memory.add(scene, p.record)? {
+        if memory.add(scene, p.record).map_err(ImportError::Store)? {
             done.added += 1;
         } else {
             done.present += 1;
@@ -414,7 +434,9 @@ mod tests {
         ];
         for (text, words) in cases {
             std::fs::write(&dump, &text).unwrap();
-            let e = import(&dump, &store).unwrap_err();
+            let Err(ImportError::Dump(e)) = import(&dump, &store) else {
+                panic!("{words}: not a dump error");
+            };
             assert!(
                 e.contains("good.json") && e.contains(words),
                 "{e}\nwanted: {words}"

@@ -161,7 +161,7 @@ impl fmt::Display for Outcome {
 }
 
 /// Prints one line on stdout; a closed stdout (`serpd demo | head`) is not an error.
-fn say(args: fmt::Arguments<'_>) {
+pub(crate) fn say(args: fmt::Arguments<'_>) {
     let _ = writeln!(io::stdout().lock(), "{args}");
 }
 
