@@ -19,7 +19,7 @@ use serp_core::footprint::Footprint;
 use serp_core::kinematics::Pose;
 use serp_core::sensitivity::LossWeights;
 use serp_embed::HashEmbedder;
-use serp_memory::{CaptionEmbedding, Entry, Outcome, RecallConfig, SceneDescriber, Store};
+use serp_memory::{Caption, CaptionEmbedding, Entry, Outcome, RecallConfig, SceneDescriber, Store};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
@@ -141,7 +141,8 @@ impl ParamMemory {
     /// The scene at `pose` that `caption` describes (embedded here).
     pub fn captioned(&self, pose: Pose, caption: String) -> Result<Scene, String> {
         let embedding =
-            CaptionEmbedding::of(&caption, &self.embedder).map_err(|e| e.to_string())?;
+            CaptionEmbedding::of(&Caption::by_describer(caption.clone()), &self.embedder)
+                .map_err(|e| e.to_string())?;
         Ok(Scene {
             pose,
             caption,

@@ -6,6 +6,8 @@ use serp_core::kinematics::Pose;
 use serp_core::sensitivity::LossWeights;
 use serp_embed::{EmbedError, TextEmbedder};
 
+use crate::caption::{Caption, DESCRIBER};
+
 /// How the run with these parameters ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "result", rename_all = "snake_case")]
@@ -32,7 +34,7 @@ impl Outcome {
 }
 
 /// A caption's embedding together with what produced it, so vectors of different
-/// embedders (or widths) are never compared.
+/// embedders (or widths), or of captions by different captioners, are never compared.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CaptionEmbedding {
     /// [`TextEmbedder::name`] of the embedder.
@@ -41,22 +43,40 @@ pub struct CaptionEmbedding {
     pub dim: usize,
     /// The L2-normalised vector.
     pub vector: Vec<f32>,
+    /// [`SceneCaptioner::name`](crate::SceneCaptioner::name) of the caption's captioner;
+    /// entries written before captions were labelled are the describer's.
+    #[serde(default = "describer")]
+    pub captioner: String,
+}
+
+fn describer() -> String {
+    DESCRIBER.into()
 }
 
 impl CaptionEmbedding {
     /// Embeds `caption` with `embedder`.
-    pub fn of(caption: &str, embedder: &dyn TextEmbedder) -> Result<Self, EmbedError> {
+    pub fn of(caption: &Caption, embedder: &dyn TextEmbedder) -> Result<Self, EmbedError> {
         Ok(CaptionEmbedding {
             embedder: embedder.name().to_owned(),
             dim: embedder.dim(),
-            vector: embedder.embed(caption)?,
+            vector: embedder.embed(&caption.text)?,
+            captioner: caption.captioner.clone(),
         })
     }
 
-    /// Whether `other` comes from the same embedder with the same width (so a cosine of
-    /// the two means something).
+    /// Whether `other` embeds a caption of the same captioner by the same embedder with the
+    /// same width (so a cosine of the two means something).
     pub fn comparable(&self, other: &CaptionEmbedding) -> bool {
-        self.embedder == other.embedder && self.dim == other.dim && self.vector.len() == self.dim
+        self.same_captioner(other)
+            && self.embedder == other.embedder
+            && self.dim == other.dim
+            && self.vector.len() == self.dim
+    }
+
+    /// Whether `other`'s caption was written by the same captioner (whose captions can be
+    /// compared at all, by any one embedder).
+    pub fn same_captioner(&self, other: &CaptionEmbedding) -> bool {
+        self.captioner == other.captioner
     }
 }
 
@@ -82,4 +102,21 @@ pub struct Entry {
     pub source: String,
     /// The caption's embedding.
     pub embedding: CaptionEmbedding,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_embedding_without_a_captioner_is_the_describers() {
+        let old = r#"{"embedder": "hash-256", "dim": 1, "vector": [1.0]}"#;
+        let e: CaptionEmbedding = serde_json::from_str(old).unwrap();
+        assert_eq!(e.captioner, DESCRIBER);
+        let vlm = CaptionEmbedding {
+            captioner: "vlm:m".into(),
+            ..e.clone()
+        };
+        assert!(e.comparable(&e.clone()) && !e.comparable(&vlm));
+    }
 }

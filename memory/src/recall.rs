@@ -15,6 +15,7 @@ use serp_core::ase::Tunables;
 use serp_core::sensitivity::LossWeights;
 use serp_embed::{TextEmbedder, cosine};
 
+use crate::caption::Caption;
 use crate::entry::{CaptionEmbedding, Entry};
 use crate::store::Store;
 
@@ -72,8 +73,8 @@ impl Store {
     /// The `k` verified entries most similar to `query`, best first (equal similarity:
     /// newer first).
     ///
-    /// Only entries embedded by the query's embedder (same name and width) are compared.
-    /// Entries embedded by another one are re-embedded from their captions when `embedder`
+    /// Only entries whose caption was written by the query's captioner are compared, and
+    /// only by the query's embedder (same name and width). Entries embedded by another one are re-embedded from their captions when `embedder`
     /// is the query's embedder (kept in memory for the next call, never written to the
     /// file), and skipped otherwise, as are entries whose caption fails to embed.
     pub fn recall(
@@ -92,6 +93,7 @@ impl Store {
             .iter()
             .enumerate()
             .filter(|(_, entry)| entry.outcome.is_verified())
+            .filter(|(_, entry)| entry.embedding.same_captioner(query))
             .filter_map(|(index, entry)| {
                 let similarity = if entry.embedding.comparable(query) {
                     cosine(&query.vector, &entry.embedding.vector)
@@ -148,7 +150,11 @@ fn comparable_embedding<'c>(
     embedder: &dyn TextEmbedder,
 ) -> Option<&'c CaptionEmbedding> {
     if cache.get(&index).is_none_or(|e| !e.comparable(query)) {
-        match CaptionEmbedding::of(&entry.caption, embedder) {
+        let caption = Caption {
+            text: entry.caption.clone(),
+            captioner: entry.embedding.captioner.clone(),
+        };
+        match CaptionEmbedding::of(&caption, embedder) {
             Ok(e) => {
                 cache.insert(index, e);
             }

@@ -3,7 +3,7 @@
 mod common;
 
 use serp_embed::{HashEmbedder, TextEmbedder};
-use serp_memory::{CaptionEmbedding, Outcome, RecallConfig, SceneDescriber, Store};
+use serp_memory::{Caption, CaptionEmbedding, Outcome, RecallConfig, SceneDescriber, Store};
 
 /// Points every 5 cm along a segment.
 fn line(from: [f64; 2], to: [f64; 2]) -> Vec<[f64; 2]> {
@@ -65,7 +65,8 @@ fn nearest_scene_gives_its_params(embedder: &dyn TextEmbedder, config: &RecallCo
     let dir = tempfile::tempdir().unwrap();
     let store = memory(dir.path(), embedder);
     for (i, (name, caption)) in scenes(0.1).iter().enumerate() {
-        let query = CaptionEmbedding::of(caption, embedder).unwrap();
+        let query =
+            CaptionEmbedding::of(&Caption::by_describer(caption.clone()), embedder).unwrap();
         let matches = store.recall(&query, config.k, None);
         println!(
             "{}: {name}: similarities {:?}\n  query {caption}\n  match {}",
@@ -99,7 +100,11 @@ fn no_params_below_the_threshold() {
     let embedder = HashEmbedder::default();
     let dir = tempfile::tempdir().unwrap();
     let store = memory(dir.path(), &embedder);
-    let query = CaptionEmbedding::of("a kitchen with a red chair", &embedder).unwrap();
+    let query = CaptionEmbedding::of(
+        &Caption::by_describer("a kitchen with a red chair".into()),
+        &embedder,
+    )
+    .unwrap();
     assert!(
         store
             .initial_params(&query, None, &RecallConfig::default())
@@ -117,7 +122,8 @@ fn entries_of_another_embedder_are_re_embedded_or_skipped() {
     let dir = tempfile::tempdir().unwrap();
     let store = memory(dir.path(), &HashEmbedder::new(64));
     let embedder = HashEmbedder::default();
-    let query = CaptionEmbedding::of(&scenes(0.0)[2].1, &embedder).unwrap();
+    let query =
+        CaptionEmbedding::of(&Caption::by_describer(scenes(0.0)[2].1.clone()), &embedder).unwrap();
     assert!(store.recall(&query, 3, None).is_empty());
     for _ in 0..2 {
         // The second round uses the cached re-embeddings.
@@ -131,6 +137,19 @@ fn entries_of_another_embedder_are_re_embedded_or_skipped() {
             .recall(&query, 3, Some(&HashEmbedder::new(16)))
             .is_empty()
     );
+}
+
+#[test]
+fn captions_of_another_captioner_are_never_compared() {
+    let embedder = HashEmbedder::default();
+    let dir = tempfile::tempdir().unwrap();
+    let store = memory(dir.path(), &embedder);
+    let same_text = Caption {
+        text: scenes(0.0)[2].1.clone(),
+        captioner: "vlm:qwen-vl".into(),
+    };
+    let query = CaptionEmbedding::of(&same_text, &embedder).unwrap();
+    assert!(store.recall(&query, 3, Some(&embedder)).is_empty());
 }
 
 #[cfg(feature = "minilm")]

@@ -4,7 +4,7 @@ use serp_core::ase::Tunables;
 use serp_core::kinematics::Pose;
 use serp_core::sensitivity::LossWeights;
 use serp_embed::TextEmbedder;
-use serp_memory::{CaptionEmbedding, Entry, Outcome};
+use serp_memory::{Caption, CaptionEmbedding, Entry, Outcome};
 
 /// Parameters told apart by `q_s`.
 pub fn params(q_s: f64) -> Tunables {
@@ -37,6 +37,7 @@ pub fn entry(caption: &str, q_s: f64, embedder: &dyn TextEmbedder) -> Entry {
         },
         outcome: Outcome::Verified { epochs: 2 },
         source: "ase".into(),
-        embedding: CaptionEmbedding::of(caption, embedder).expect("test captions embed"),
+        embedding: CaptionEmbedding::of(&Caption::by_describer(caption.into()), embedder)
+            .expect("test captions embed"),
     }
 }
