@@ -8,10 +8,14 @@
 //! - [`llm_advisor`]: [`LlmAdvisor`], the [`serp_core::ase::Advisor`] over any
 //!   [`serp_llm::ChatModel`]; any failure of the model falls back to the
 //!   [`serp_core::ase::OfflineAdvisor`].
+//! - [`caption`]: [`VlmCaptioner`], scene captions for the parameter memory from a VLM,
+//!   falling back to the deterministic [`serp_memory::SceneDescriber`].
 
+pub mod caption;
 pub mod llm_advisor;
 pub mod map;
 pub mod prompt;
 
+pub use caption::{VlmCaptionSettings, VlmCaptioner};
 pub use llm_advisor::{CallRecord, LlmAdvisor, LlmAdvisorSettings};
-pub use map::{MapError, MapView, render_local_map};
+pub use map::{MapError, MapView, render_local_map, render_scan};

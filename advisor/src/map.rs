@@ -1,6 +1,8 @@
 //! The local map a vision-language model is shown: a 1 m grid, obstacle points, the recent
 //! trajectory, the robot's footprint and heading, centred on the robot with world-aligned axes (x right,
-//! y up), drawn into an RGB buffer at a fixed scale (no text, so no fonts) and encoded as PNG.
+//! y up), drawn into an RGB buffer at a fixed scale (no text, so no fonts) and encoded as PNG:
+//! [`render_local_map`] for the advisor (world frame), [`render_scan`] for the captioner
+//! (robot frame, heading right).
 
 use nalgebra::Vector2;
 use plotters::prelude::*;
@@ -75,9 +77,40 @@ impl fmt::Display for MapError {
 
 impl std::error::Error for MapError {}
 
+/// What a map shows: world-frame points, a trajectory and the robot at its pose.
+struct Drawing<'a> {
+    /// The robot's pose, at the centre of the image.
+    pose: Pose,
+    /// Obstacle points [m].
+    points: &'a [[f64; 2]],
+    /// Past poses of the robot, oldest first.
+    trajectory: Vec<Pose>,
+}
+
 /// The PNG of the local map at the failing tick of `ctx`: its nearest obstacle points, its
 /// trajectory and the robot at its pose.
 pub fn render_local_map(ctx: &AdvisorContext, view: &MapView) -> Result<Vec<u8>, MapError> {
+    let c = &ctx.failure.context;
+    let drawing = Drawing {
+        pose: c.tick.pose,
+        points: &c.nearest,
+        trajectory: c.trajectory.iter().map(|t| t.pose).collect(),
+    };
+    render(&drawing, view)
+}
+
+/// The PNG of one scan in the robot frame (x forward, to the right of the image; y left,
+/// up): the robot at the centre heading right, `points` [m] around it, no trajectory.
+pub fn render_scan(points: &[[f64; 2]], view: &MapView) -> Result<Vec<u8>, MapError> {
+    let drawing = Drawing {
+        pose: Pose::default(),
+        points,
+        trajectory: Vec::new(),
+    };
+    render(&drawing, view)
+}
+
+fn render(drawing: &Drawing, view: &MapView) -> Result<Vec<u8>, MapError> {
     let size = view.size_px;
     if size == 0 || !(view.metres_per_px.is_finite() && view.metres_per_px > 0.0) {
         return Err(MapError(format!(
@@ -86,7 +119,7 @@ pub fn render_local_map(ctx: &AdvisorContext, view: &MapView) -> Result<Vec<u8>,
         )));
     }
     let mut rgb = vec![0u8; 3 * size as usize * size as usize];
-    draw(&mut rgb, ctx, view).map_err(|e| MapError(e.to_string()))?;
+    draw(&mut rgb, drawing, view).map_err(|e| MapError(e.to_string()))?;
     let mut png_bytes = Vec::new();
     let mut encoder = png::Encoder::new(&mut png_bytes, size, size);
     encoder.set_color(png::ColorType::Rgb);
@@ -100,11 +133,10 @@ pub fn render_local_map(ctx: &AdvisorContext, view: &MapView) -> Result<Vec<u8>,
 
 fn draw(
     rgb: &mut [u8],
-    ctx: &AdvisorContext,
+    drawing: &Drawing,
     view: &MapView,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let c = &ctx.failure.context;
-    let pose = c.tick.pose;
+    let pose = drawing.pose;
     let root = BitMapBackend::with_buffer(rgb, (view.size_px, view.size_px)).into_drawing_area();
     root.fill(&BACKGROUND)?;
     let half = view.span() / 2.0;
@@ -125,10 +157,10 @@ fn draw(
         ];
         root.draw(&PathElement::new(ends, GRID))?;
     }
-    let path: Vec<(i32, i32)> = c
+    let path: Vec<(i32, i32)> = drawing
         .trajectory
         .iter()
-        .map(|t| view.pixel(pose, t.pose.x, t.pose.y))
+        .map(|p| view.pixel(pose, p.x, p.y))
         .collect();
     root.draw(&PathElement::new(path, TRAJECTORY.stroke_width(2)))?;
     let mut corners = [Vector2::zeros(); MAX_VERTICES];
@@ -148,7 +180,7 @@ fn draw(
         vec![centre, tip],
         HEADING.stroke_width(3),
     ))?;
-    for [x, y] in &c.nearest {
+    for [x, y] in drawing.points {
         root.draw(&Circle::new(
             view.pixel(pose, *x, *y),
             DOT_PX,

@@ -2,8 +2,10 @@
 //! and failed calls fall back to the offline rules; inside core's epoch loop only IL epochs
 //! ask the model.
 
+mod client;
 mod common;
 
+use client::client;
 use common::{Situation, footprint};
 use serde_json::{Value, json};
 use serp_advisor::prompt::SCHEMA_NAME;
@@ -16,20 +18,6 @@ use serp_core::sensitivity::LossWeights;
 use serp_llm::loopback::{LoopbackServer, ScriptedResponse, refusal};
 use serp_llm::{OpenAiClient, OpenAiSettings, ResponseFormat, Usage};
 use std::time::Duration;
-
-/// A client of `server` with fast retries; `tweak` adjusts the settings.
-pub fn client(server: &LoopbackServer, tweak: impl FnOnce(&mut OpenAiSettings)) -> OpenAiClient {
-    let mut s = OpenAiSettings {
-        base_url: server.base_url(),
-        model: "qwen-vl-test".to_string(),
-        request_timeout: 2.0,
-        max_retries: 1,
-        backoff_base: 0.01,
-        ..OpenAiSettings::default()
-    };
-    tweak(&mut s);
-    OpenAiClient::with_api_key(&s, None).expect("client")
-}
 
 /// A reply with these numbers.
 fn reply(v: [f64; 7], reason: &str) -> String {

@@ -3,8 +3,8 @@
 mod common;
 
 use common::{Situation, footprint};
-use serp_advisor::map::{FOOTPRINT, GRID, OBSTACLE, TRAJECTORY};
-use serp_advisor::{MapView, render_local_map};
+use serp_advisor::map::{FOOTPRINT, GRID, HEADING, OBSTACLE, TRAJECTORY};
+use serp_advisor::{MapView, render_local_map, render_scan};
 
 /// Decoded RGB image: width, height, pixels.
 fn decode(png_bytes: &[u8]) -> (u32, u32, Vec<u8>) {
@@ -56,4 +56,27 @@ fn the_map_shows_obstacles_trajectory_and_robot_where_they_are() {
         ..view
     };
     assert!(render_local_map(&ctx, &broken).is_err());
+}
+
+#[test]
+fn a_scan_is_drawn_in_the_robot_frame_heading_right() {
+    let view = MapView::new(footprint());
+    let points = [[2.0, 1.0], [-1.5, -0.5]];
+    let (w, _, rgb) = decode(&render_scan(&points, &view).unwrap());
+    let at = |x: f64, y: f64| {
+        let px = (128.0 + x / view.metres_per_px).round() as usize;
+        let py = (128.0 - y / view.metres_per_px).round() as usize;
+        let i = 3 * (py * w as usize + px);
+        [rgb[i], rgb[i + 1], rgb[i + 2]]
+    };
+    let rgb_of = |c: plotters::style::RGBColor| [c.0, c.1, c.2];
+    for [x, y] in points {
+        assert_eq!(at(x, y), rgb_of(OBSTACLE), "obstacle at ({x}, {y})");
+    }
+    assert_eq!(
+        at(-0.15, 0.0),
+        rgb_of(FOOTPRINT),
+        "behind the reference point"
+    );
+    assert_eq!(at(0.6, 0.0), rgb_of(HEADING), "the heading points along +x");
 }
