@@ -48,6 +48,7 @@
 //! advisor = "offline"               # IL advisor: "offline" (rules) or "openai"
 //! vision = false                    # openai: attach a PNG of the local map (VLMs)
 //! # memory = "/var/lib/serpd/params.mem"   # parameter memory (recall P where it worked); off if unset
+//! captions = "describer"            # memory's scene captions: "describer" (rules) or "vlm" ([ase.openai])
 //! [ase.openai]                      # any OpenAI-compatible server (vLLM, Ollama, …)
 //! base_url = "http://127.0.0.1:8000/v1"
 //! model = "gpt-4o-mini"
@@ -209,6 +210,20 @@ pub struct AseConfig {
     pub openai: Option<OpenAiSettings>,
     /// The parameter memory's file (created if missing); none: no memory.
     pub memory: Option<PathBuf>,
+    /// Who captions the memory's scenes.
+    pub captions: CaptionsKind,
+}
+
+/// Who captions scenes for the parameter memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CaptionsKind {
+    /// The deterministic [`serp_memory::SceneDescriber`], on the control thread.
+    #[default]
+    Describer,
+    /// A vision-language model at `[ase.openai]` ([`serp_advisor::VlmCaptioner`]), on the
+    /// ASE thread, falling back to the describer whenever it fails.
+    Vlm,
 }
 
 /// Which advisor.
@@ -360,6 +375,12 @@ impl Config {
 
     fn check_ase(&self) -> Result<(), Invalid> {
         let ase = &self.ase;
+        if ase.captions == CaptionsKind::Vlm && ase.openai.is_none() {
+            return Err(invalid(
+                "ase.captions",
+                "\"vlm\" needs an [ase.openai] table (base_url, model, …)",
+            ));
+        }
         match (ase.advisor, &ase.openai) {
             (AdvisorKind::Openai, None) => Err(invalid(
                 "ase.advisor",
@@ -568,6 +589,14 @@ mod tests {
         let (text, _) = profile("hunter2.toml");
         let config = Config::parse(&text, "h.toml").unwrap();
         assert_eq!(config.ase.advisor, AdvisorKind::Offline);
+        assert_eq!(config.ase.captions, CaptionsKind::Describer);
+        let vlm = "[ase]\ncaptions = \"vlm\"\n[ase.openai]\nmodel = \"qwen-vl\"\n\n[log]";
+        let config = Config::parse(&text.replacen("[log]", vlm, 1), "h.toml").unwrap();
+        assert_eq!(
+            (config.ase.captions, config.ase.advisor),
+            (CaptionsKind::Vlm, AdvisorKind::Offline),
+            "the captioner reuses [ase.openai] without the openai advisor"
+        );
         let openai = "[ase]\nadvisor = \"openai\"\nvision = true\nmemory = \"/var/lib/p.mem\"\n\
                       [ase.openai]\n\
                       base_url = \"http://127.0.0.1:9/v1\"\nmodel = \"qwen-vl\"\n\n[log]";
@@ -589,6 +618,11 @@ mod tests {
         assert_eq!(e.field, "ase.advisor", "{e}");
         let e = error("[log]", "[ase]\nvision = true\n\n[log]");
         assert_eq!(e.field, "ase.vision", "{e}");
+        let e = error("[log]", "[ase]\ncaptions = \"vlm\"\n\n[log]");
+        assert_eq!(e.field, "ase.captions", "{e}");
+        assert!(e.to_string().starts_with("h.toml: "), "{e}");
+        let e = error("[log]", "[ase]\ncaptions = \"gpt\"\n\n[log]");
+        assert!(e.field.starts_with("ase.captions"), "{e}");
         let bad_url = openai.replace("http://127.0.0.1:9/v1", "ftp://x");
         let e = error("[log]", &bad_url);
         assert!(

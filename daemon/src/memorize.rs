@@ -8,7 +8,8 @@
 //!
 //! 1. Drive the global path from the scenario's start to the goal, the failure detector on.
 //! 2. At a failure, caption the scene as the daemon does at one ([`ParamMemory::scene`] of
-//!    the lidar scan at the failing tick's pose, the robot's width and its speed).
+//!    the lidar scan at the failing tick's pose, the robot's width and its speed), with the
+//!    configured captioner (`[ase] captions`; a VLM blocks here, which is fine offline).
 //! 3. Sweep the [`Grid`] of (q_s, p_v, η) around the P in force: each candidate drives from
 //!    the failing pose, at rest (where the daemon's retry starts after its stop), along the
 //!    global path from there to the local goal [`LEG`] m on — as far as a caption looks — or

@@ -18,7 +18,7 @@ use crate::demo::{Setup, finite, say};
 use crate::memorize::memorize;
 use crate::memory_import::{ImportError, import};
 use crate::memory_list::Format;
-use crate::param_memory::ParamMemory;
+use crate::param_memory::{ParamMemory, captioner};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -135,7 +135,11 @@ fn run_memorize(options: &MemorizeOptions) -> Result<(), MemoryError> {
         .ok_or_else(|| MemoryError::Usage("memorize needs a goal".into()))?;
     let mut course =
         Course::new(&setup.scenario, &setup.file, &config, goal).map_err(MemoryError::Usage)?;
-    let memory = ParamMemory::open(&store, &config.robot_id).map_err(MemoryError::Failed)?;
+    let captioner =
+        captioner(&config.ase, &course.robot().footprint).map_err(MemoryError::Usage)?;
+    let memory = ParamMemory::open(&store, &config.robot_id)
+        .map_err(MemoryError::Failed)?
+        .with_captioner(captioner);
     say(format_args!(
         "memorize: {} to ({}, {}) into {}",
         setup.file,

@@ -5,7 +5,8 @@
 //! weights of its verified epoch (the last), `Verified { epochs: n }` with its n epochs, the
 //! pose of its first failure, the time it started, the dump's robot id and the source
 //! `import:<file name>`. The caption is embedded as the daemon embeds its own
-//! ([`ParamMemory::captioned`]).
+//! ([`ParamMemory::captioned`]), labelled with the episode's captioner (the describer for
+//! dumps that do not name one).
 //!
 //! Skipped and counted: episodes that did not verify, episodes without a caption (no memory
 //! on the robot), episodes verified with recalled parameters and no epoch (the dump does not
@@ -28,7 +29,7 @@ use serp_core::ase::{Tunables, WEIGHT_BOUNDS, WEIGHT_NAMES, weights_to_array};
 use serp_core::kinematics::Pose;
 use serp_core::params::PlannerParams;
 use serp_core::sensitivity::LossWeights;
-use serp_memory::Outcome;
+use serp_memory::{Caption, DESCRIBER, Outcome};
 use std::fmt;
 use std::path::Path;
 
@@ -46,6 +47,9 @@ struct Episode {
     #[serde(default)]
     pose: Option<Pose>,
     scene: Option<String>,
+    /// Who wrote `scene`; dumps of older versions lack it (the describer's, then).
+    #[serde(default)]
+    captioner: Option<String>,
     epochs: Vec<Epoch>,
     end: EpisodeEnd,
 }
@@ -111,7 +115,7 @@ impl std::error::Error for ImportError {}
 /// One entry to append, checked.
 struct Pending {
     pose: Pose,
-    caption: String,
+    caption: Caption,
     record: Record,
 }
 
@@ -200,7 +204,10 @@ fn entry(episode: &Episode, source: &str, done: &mut Imported) -> Result<Option<
     }
     Ok(Some(Pending {
         pose: episode.pose.unwrap_or_default(),
-        caption: caption.to_owned(),
+        caption: Caption {
+            text: caption.to_owned(),
+            captioner: episode.captioner.as_deref().unwrap_or(DESCRIBER).to_owned(),
+        },
         record: Record {
             params: last.params,
             weights: last.weights,
@@ -292,7 +299,10 @@ mod tests {
         }
     }
 
-    /// An episode that ended `end` after `epochs`, captioned `scene`.
+    /// The captioner of the episodes' scenes.
+    const VLM: &str = "vlm:qwen-vl";
+
+    /// An episode that ended `end` after `epochs`, captioned `scene` by [`VLM`].
     fn episode(scene: Option<&str>, epochs: Vec<EpochReport>, end: EpisodeEnd) -> EpisodeReport {
         EpisodeReport {
             started: crate::dump::rfc3339(UNIX_EPOCH + Duration::from_secs(STARTED)),
@@ -304,6 +314,7 @@ mod tests {
             failure: "stationary at …".into(),
             pose: Pose::new(4.2, 0.1, 0.05),
             scene: scene.map(Into::into),
+            captioner: scene.map(|_| VLM.into()),
             recalled: None,
             initial: Tunables::default(),
             epochs,
@@ -372,6 +383,7 @@ mod tests {
             (e.caption.as_str(), e.source.as_str()),
             (CAPTION, "import:field.json")
         );
+        assert_eq!(e.embedding.captioner, VLM, "labelled as in the dump");
         assert_eq!(e.params.eta, 2.0, "the verified epoch's P");
         assert_eq!(e.loss_weights.gamma, 0.5);
         assert_eq!(e.outcome, Outcome::Verified { epochs: 2 });
@@ -383,16 +395,19 @@ mod tests {
     }
 
     #[test]
-    fn a_dump_of_an_older_serpd_without_poses_imports_at_the_origin() {
+    fn a_dump_of_an_older_serpd_without_poses_or_captioners_imports_at_the_origin_as_described() {
         let mut history = serde_json::to_value(field_dump()).unwrap();
         for episode in history.as_array_mut().unwrap() {
-            episode.as_object_mut().unwrap().remove("pose");
+            let fields = episode.as_object_mut().unwrap();
+            fields.remove("pose");
+            fields.remove("captioner");
         }
         let (_dir, dump, store) = files(&dump_of(history), "old.json");
         let done = import(&dump, &store).unwrap();
         assert_eq!((done.added, done.no_pose), (1, 1), "{done}");
         let entries = Store::open(&store).unwrap().entries().to_vec();
         assert_eq!(entries[0].pose, Pose::default());
+        assert_eq!(entries[0].embedding.captioner, DESCRIBER);
     }
 
     #[test]

@@ -137,6 +137,7 @@ fn damage(kind: DamageKind) -> &'static str {
 mod tests {
     use super::*;
     use crate::param_memory::{ParamMemory, Record};
+    use serp_memory::Caption;
 
     /// A store with a memorized and an imported entry, and a torn third record.
     fn store(dir: &Path) -> std::path::PathBuf {
@@ -162,7 +163,10 @@ mod tests {
                 record("import:f.json", Outcome::Failed { epochs: 20 }, 10.0),
             ),
         ] {
-            let scene = memory.captioned(Pose::new(4.0, 0.0, 0.0), caption.into());
+            let scene = memory.captioned(
+                Pose::new(4.0, 0.0, 0.0),
+                Caption::by_describer(caption.into()),
+            );
             memory.add(&scene.unwrap(), r).unwrap();
         }
         drop(memory);

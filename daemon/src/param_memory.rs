@@ -2,9 +2,13 @@
 //! replanning episode verified its parameters, the scene is remembered; where the robot
 //! fails in a scene like one remembered, it first retries with what worked there.
 //!
-//! Scenes are captioned by [`SceneDescriber`] from the scan around the failure (corridor
-//! width, narrowest gap ahead, clutter, nearest obstacle, speed) and embedded by the
-//! deterministic [`HashEmbedder`] (cheap enough for the control thread). The store is
+//! Scenes are captioned from the scan around the failure by the configured
+//! [`SceneCaptioner`] (`[ase] captions`): the deterministic [`SceneDescriber`] (corridor
+//! width, narrowest gap ahead, clutter, nearest obstacle, speed; cheap enough for the control
+//! thread), or a VLM ([`VlmCaptioner`], seconds: [`ParamMemory::captions_block`] tells the
+//! control loop to caption on the ASE thread). Captions are embedded by the deterministic
+//! [`HashEmbedder`]; a caption is only ever compared with captions of the same captioner
+//! (a VLM's fallback to the describer is labelled the describer's). The store is
 //! `serp_memory`'s crash-safe append-only file, locked so that one daemon owns it; appends
 //! (with their fsync) run on a thread of their own, never on the control thread.
 //!
@@ -13,13 +17,19 @@
 //! failure, and `serpd memory import` embeds the captions of a field dump's episodes with
 //! [`ParamMemory::captioned`]; both write with [`ParamMemory::add`].
 
+use crate::config::{AseConfig, CaptionsKind};
 use nalgebra::Vector2;
+use serp_advisor::{MapView, VlmCaptionSettings, VlmCaptioner};
 use serp_core::ase::Tunables;
 use serp_core::footprint::Footprint;
 use serp_core::kinematics::Pose;
 use serp_core::sensitivity::LossWeights;
 use serp_embed::HashEmbedder;
-use serp_memory::{Caption, CaptionEmbedding, Entry, Outcome, RecallConfig, SceneDescriber, Store};
+use serp_llm::OpenAiClient;
+use serp_memory::{
+    Caption, CaptionEmbedding, Entry, Outcome, RecallConfig, ScanScene, SceneCaptioner,
+    SceneDescriber, Store,
+};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
@@ -33,6 +43,31 @@ pub struct Scene {
     /// The caption.
     pub caption: String,
     embedding: CaptionEmbedding,
+}
+
+impl Scene {
+    /// Name of the captioner that wrote the caption.
+    pub fn captioner(&self) -> &str {
+        &self.embedding.captioner
+    }
+}
+
+/// A captioner shared by the control and ASE threads.
+pub type SharedCaptioner = Arc<dyn SceneCaptioner + Send + Sync>;
+
+/// The captioner `[ase] captions` names; a VLM draws `footprint` (body frame) in its scans.
+pub fn captioner(ase: &AseConfig, footprint: &Footprint) -> Result<SharedCaptioner, String> {
+    let describer = SceneDescriber::default();
+    let openai = match (ase.captions, &ase.openai) {
+        (CaptionsKind::Describer, _) => return Ok(Arc::new(describer)),
+        (CaptionsKind::Vlm, Some(openai)) => openai,
+        (CaptionsKind::Vlm, None) => return Err("ase.captions: vlm needs [ase.openai]".into()),
+    };
+    let client = OpenAiClient::new(openai).map_err(|e| format!("ase.openai: {e}"))?;
+    let name = format!("vlm:{}", openai.model);
+    info!(captioner = %name, url = %openai.base_url, "scene captions from a VLM");
+    let settings = VlmCaptionSettings::new(name, MapView::new(footprint.clone()));
+    Ok(Arc::new(VlmCaptioner::new(client, settings, describer)))
 }
 
 /// Parameters recalled for a scene.
@@ -91,18 +126,19 @@ pub fn footprint_width(footprint: &Footprint) -> f64 {
     if hi > lo { hi - lo } else { 0.0 }
 }
 
-/// The store, the captioner and the embedder.
+/// The store, the captioner and the embedder; clones share them.
+#[derive(Clone)]
 pub struct ParamMemory {
     store: Arc<Mutex<Store>>,
     embedder: HashEmbedder,
-    describer: SceneDescriber,
+    captioner: SharedCaptioner,
     recall: RecallConfig,
     robot_id: String,
 }
 
 impl ParamMemory {
-    /// Opens (or creates) the store at `path` for robot `robot_id`; a torn last record of
-    /// an earlier crash is skipped and reported.
+    /// Opens (or creates) the store at `path` for robot `robot_id`, captioning with the
+    /// [`SceneDescriber`]; a torn last record of an earlier crash is skipped and reported.
     pub fn open(path: &Path, robot_id: &str) -> Result<Self, String> {
         let store = Store::open(path).map_err(|e| e.to_string())?;
         for d in store.damage() {
@@ -112,14 +148,26 @@ impl ParamMemory {
         Ok(ParamMemory {
             store: Arc::new(Mutex::new(store)),
             embedder: HashEmbedder::default(),
-            describer: SceneDescriber::default(),
+            captioner: Arc::new(SceneDescriber::default()),
             recall: RecallConfig::default(),
             robot_id: robot_id.to_owned(),
         })
     }
 
+    /// This memory captioning with `captioner`.
+    pub fn with_captioner(self, captioner: SharedCaptioner) -> Self {
+        ParamMemory { captioner, ..self }
+    }
+
+    /// Whether a caption may take seconds ([`SceneCaptioner::blocks`]): never on the
+    /// control thread then.
+    pub fn captions_block(&self) -> bool {
+        self.captioner.blocks()
+    }
+
     /// The scene seen from `pose`: `world` are the perceived points (world frame),
-    /// `width` the robot's width [m], `speed` its speed [m/s].
+    /// `width` the robot's width [m], `speed` its speed [m/s]. Blocks as long as the
+    /// captioner takes.
     pub fn scene(
         &self,
         pose: Pose,
@@ -128,24 +176,27 @@ impl ParamMemory {
         speed: f64,
     ) -> Result<Scene, String> {
         let (s, c) = pose.theta.sin_cos();
-        let body: Vec<[f64; 2]> = world
-            .iter()
-            .map(|p| {
-                let (dx, dy) = (p.x - pose.x, p.y - pose.y);
-                [c * dx + s * dy, -s * dx + c * dy]
-            })
-            .collect();
-        self.captioned(pose, self.describer.describe(&body, width, speed))
+        let scan = ScanScene {
+            points: world
+                .iter()
+                .map(|p| {
+                    let (dx, dy) = (p.x - pose.x, p.y - pose.y);
+                    [c * dx + s * dy, -s * dx + c * dy]
+                })
+                .collect(),
+            footprint_width: width,
+            speed,
+        };
+        self.captioned(pose, self.captioner.caption(&scan))
     }
 
     /// The scene at `pose` that `caption` describes (embedded here).
-    pub fn captioned(&self, pose: Pose, caption: String) -> Result<Scene, String> {
+    pub fn captioned(&self, pose: Pose, caption: Caption) -> Result<Scene, String> {
         let embedding =
-            CaptionEmbedding::of(&Caption::by_describer(caption.clone()), &self.embedder)
-                .map_err(|e| e.to_string())?;
+            CaptionEmbedding::of(&caption, &self.embedder).map_err(|e| e.to_string())?;
         Ok(Scene {
             pose,
-            caption,
+            caption: caption.text,
             embedding,
         })
     }
@@ -190,11 +241,15 @@ impl ParamMemory {
     }
 
     /// Appends `record` for `scene` now (durably, on this thread), unless an entry with the
-    /// same caption, parameters and source is there already: `Ok(false)` then.
+    /// same caption (by the same captioner), parameters and source is there already:
+    /// `Ok(false)` then.
     pub fn add(&self, scene: &Scene, record: Record) -> Result<bool, String> {
         let mut store = crate::state::lock(&self.store);
         let present = store.entries().iter().any(|e| {
-            e.caption == scene.caption && e.params == record.params && e.source == record.source
+            e.caption == scene.caption
+                && e.embedding.captioner == scene.captioner()
+                && e.params == record.params
+                && e.source == record.source
         });
         if present {
             return Ok(false);
@@ -230,7 +285,10 @@ mod tests {
         let memory = ParamMemory::open(&dir.path().join("m.mem"), "r").unwrap();
         let caption = "narrow corridor 1.6 m wide; clear ahead; speed 0.8 m/s";
         let scene = memory
-            .captioned(Pose::new(1.0, 2.0, 0.5), caption.into())
+            .captioned(
+                Pose::new(1.0, 2.0, 0.5),
+                Caption::by_describer(caption.into()),
+            )
             .unwrap();
         let record = Record {
             params: Tunables {

@@ -34,10 +34,13 @@
 //! With a [`ParamMemory`], the scene at the first failure is captioned; if a similar scene
 //! was remembered, the first retry uses the parameters verified there (no epoch), and the
 //! epochs start from them if that fails too. A verified episode is remembered with its
-//! scene.
+//! scene. The describer captions and recalls on the control thread (≈ ms); a captioner that
+//! blocks (a VLM, seconds) never runs there: the first epoch's job carries the scan, and the
+//! ASE thread captions and recalls before the epoch — it sends back the recalled parameters
+//! instead of an epoch when the memory has some — while the loop holds as for any epoch.
 
 use crate::events::Severity;
-use crate::param_memory::{ParamMemory, Scene, footprint_width};
+use crate::param_memory::{ParamMemory, Recalled, Scene, footprint_width};
 use crate::state::{Goal, Shared, lock};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
@@ -105,6 +108,8 @@ pub struct EpisodeReport {
     pub pose: Pose,
     /// The scene caption at the first failure (with a parameter memory).
     pub scene: Option<String>,
+    /// Who wrote `scene` (`describer`, `vlm:<model>`).
+    pub captioner: Option<String>,
     /// Parameters recalled from the memory for that scene, and the similarity.
     pub recalled: Option<(Tunables, f32)>,
     /// P⁽⁰⁾.
@@ -161,38 +166,116 @@ struct Job {
     ase: Ase,
     failure: Failure,
     evaluation: Evaluation,
+    /// The first failure's scan, to caption and recall for before the epoch.
+    scan: Option<Scan>,
 }
 
-/// A computed epoch.
+/// A scan for a captioner too slow for the control thread.
+struct Scan {
+    /// Where the robot was (world frame) [m, m, rad].
+    pose: Pose,
+    /// Perceived points (world frame) [m].
+    world: Vec<Vector2<f64>>,
+    /// Robot width [m].
+    width: f64,
+    /// Speed [m/s].
+    speed: f64,
+    /// The episode's ASE settings, for a restart from recalled parameters.
+    settings: AseSettings,
+}
+
+/// What the ASE thread did with a job.
+enum Work {
+    /// It computed the epoch.
+    Epoch(Result<Epoch, AseError>),
+    /// The memory held parameters for the scan's scene: retry with them, no epoch.
+    Recalled(Recalled),
+}
+
+/// A done job.
 struct Done {
     episode: u64,
     ase: Ase,
-    epoch: Result<Epoch, AseError>,
+    work: Work,
+    /// The job's scan captioned, or why not; `None`: the job had no scan.
+    scene: Option<Result<Scene, String>>,
     step: Duration,
     advisor: Duration,
 }
 
-/// The ASE thread: runs [`Ase::next`] (and so the advisor) off the control thread.
+/// The ASE thread: runs [`Ase::next`] (and so the advisor), and a blocking captioner, off
+/// the control thread.
 struct Worker {
     jobs: mpsc::Sender<Job>,
     done: mpsc::Receiver<Done>,
 }
 
 impl Worker {
-    fn spawn(advisor: BoxedAdvisor) -> std::io::Result<Worker> {
+    fn spawn(advisor: BoxedAdvisor, memory: Option<ParamMemory>) -> std::io::Result<Worker> {
         let (jobs, inbox) = mpsc::channel::<Job>();
         let (outbox, done) = mpsc::channel();
         std::thread::Builder::new()
             .name("serpd-ase".into())
             .spawn(move || {
                 for job in inbox {
-                    if outbox.send(run_epoch(job, &*advisor)).is_err() {
+                    if outbox
+                        .send(run_job(job, &*advisor, memory.as_ref()))
+                        .is_err()
+                    {
                         return;
                     }
                 }
             })?;
         Ok(Worker { jobs, done })
     }
+}
+
+/// Captions the job's scan and recalls for it, then runs the epoch unless parameters were
+/// recalled.
+fn run_job(mut job: Job, advisor: &dyn Advisor, memory: Option<&ParamMemory>) -> Done {
+    let Some((scan, memory)) = job.scan.take().zip(memory) else {
+        return run_epoch(job, advisor);
+    };
+    let scene = memory.scene(scan.pose, &scan.world, scan.width, scan.speed);
+    let current = *job.ase.params();
+    let found = scene
+        .as_ref()
+        .ok()
+        .and_then(|s| recalled_episode(memory, s, current, scan.settings));
+    let scene = Some(scene);
+    match found {
+        Some((ase, recalled)) => Done {
+            episode: job.episode,
+            ase,
+            work: Work::Recalled(recalled),
+            scene,
+            step: Duration::ZERO,
+            advisor: Duration::ZERO,
+        },
+        None => Done {
+            scene,
+            ..run_epoch(job, advisor)
+        },
+    }
+}
+
+/// An episode restarted from what `memory` verified in a scene like `scene`, with those
+/// parameters; `None` if nothing similar is remembered, or only `current` (what just failed).
+fn recalled_episode(
+    memory: &ParamMemory,
+    scene: &Scene,
+    current: Tunables,
+    settings: AseSettings,
+) -> Option<(Ase, Recalled)> {
+    let r = memory.recall(scene)?;
+    if r.params == current {
+        return None;
+    }
+    let weights = [r.weights, LossWeights::default()];
+    let ase = weights
+        .iter()
+        .find_map(|w| Ase::new(r.params, *w, settings).ok())?;
+    Some((ase, r))
 }
 
 /// One epoch, timing the advisor apart from the rest.
@@ -211,7 +294,8 @@ fn run_epoch(mut job: Job, advisor: &dyn Advisor) -> Done {
     Done {
         episode: job.episode,
         ase: job.ase,
-        epoch,
+        work: Work::Epoch(epoch),
+        scene: None,
         step: began.elapsed().saturating_sub(advisor),
         advisor,
     }
@@ -282,7 +366,8 @@ impl Recovery {
         let thresholds = FailureThresholds::from(&mpc.params().ase);
         let detector = FailureDetector::new(thresholds, HISTORY_TICKS)
             .map_err(|e| format!("ASE thresholds: {e}"))?;
-        let worker = Worker::spawn(advisor).map_err(|e| format!("ASE thread: {e}"))?;
+        let worker =
+            Worker::spawn(advisor, memory.clone()).map_err(|e| format!("ASE thread: {e}"))?;
         Ok(Recovery {
             detector,
             sensitivity: Sensitivity::new(mpc),
@@ -342,9 +427,14 @@ impl Recovery {
         };
         let evaluate = episode.evaluate;
         episode.ase = Some(done.ase);
-        match done.epoch {
-            Ok(epoch) => self.retry(shared, epoch, evaluate + done.step, done.advisor),
-            Err(e) => self.fail(shared, format!("epoch refused: {e}")),
+        if let Some(scene) = done.scene {
+            keep_scene(shared, episode, scene);
+        }
+        match done.work {
+            Work::Epoch(Ok(epoch)) => self.retry(shared, epoch, evaluate + done.step, done.advisor),
+            Work::Epoch(Err(e)) => self.fail(shared, format!("epoch refused: {e}")),
+            Work::Recalled(r) if self.use_recalled(shared, &r) => Verdict::Drive,
+            Work::Recalled(_) => self.fail(shared, "recalled P refused".into()),
         }
     }
 
@@ -441,9 +531,15 @@ impl Recovery {
         };
         episode.failed_at = sample.goal_distance.unwrap_or(0.0);
         let fresh = episode.ase.as_ref().is_some_and(|a| a.history().is_empty());
+        let mut scan = None;
         if episode.scene.is_none() && fresh {
-            let (world, speed) = (sample.obstacles, sample.speed);
-            if let Some(verdict) = self.recall(shared, &mut episode, world, speed) {
+            if self
+                .memory
+                .as_ref()
+                .is_some_and(ParamMemory::captions_block)
+            {
+                scan = self.scan(&episode, sample);
+            } else if let Some(verdict) = self.recall(shared, &mut episode, sample) {
                 self.episode = Some(episode);
                 return verdict;
             }
@@ -467,6 +563,7 @@ impl Recovery {
             ase,
             failure,
             evaluation,
+            scan,
         };
         if self.worker.jobs.send(job).is_err() {
             return self.fail(shared, "ASE thread gone".into());
@@ -493,6 +590,7 @@ impl Recovery {
             failure: failure.summary(),
             pose: failure.context.tick.pose,
             scene: None,
+            captioner: None,
             recalled: None,
             initial: Tunables::of(&p0),
             epochs: Vec::new(),
@@ -584,48 +682,49 @@ impl Recovery {
         Verdict::Drive
     }
 
-    /// Captions the scene of the episode's first failure; if the memory holds a similar
-    /// scene with other verified parameters, retries with those first (`Some(Drive)`).
+    /// Captions the scene of the episode's first failure (at `sample`); if the memory holds
+    /// a similar scene with other verified parameters, retries with those first
+    /// (`Some(Drive)`).
     fn recall(
         &mut self,
         shared: &Shared,
         episode: &mut Episode,
-        world: &[Vector2<f64>],
-        speed: f64,
+        sample: &Sample,
     ) -> Option<Verdict> {
         let memory = self.memory.as_ref()?;
         let pose = self.detector.failure()?.context.tick.pose;
-        let scene = match memory.scene(pose, world, self.width, speed) {
-            Ok(scene) => scene,
-            Err(e) => {
-                shared
-                    .events
-                    .emit(Severity::Warning, format_args!("memory: no caption: {e}"));
-                return None;
-            }
-        };
-        let caption = scene.caption.clone();
-        let recalled = memory.recall(&scene);
-        episode.scene = Some(scene);
-        shared.ase.update(|e| e.scene = Some(caption));
-        let r = recalled?;
+        let scene = memory.scene(pose, sample.obstacles, self.width, sample.speed);
+        keep_scene(shared, episode, scene);
         let current = episode.ase.as_ref().map(|a| *a.params())?;
-        if r.params == current {
-            return None; // what is remembered is what just failed
-        }
         let settings = AseSettings::from(&episode.p0.ase);
-        let weights = [r.weights, LossWeights::default()];
-        let ase = weights
-            .iter()
-            .find_map(|w| Ase::new(r.params, *w, settings).ok())?;
+        let (ase, r) = recalled_episode(memory, episode.scene.as_ref()?, current, settings)?;
+        if !self.use_recalled(shared, &r) {
+            return None;
+        }
+        episode.ase = Some(ase);
+        Some(Verdict::Drive)
+    }
+
+    /// The scan of the first failure at `sample`, for the ASE thread to caption.
+    fn scan(&self, episode: &Episode, sample: &Sample) -> Option<Scan> {
+        Some(Scan {
+            pose: self.detector.failure()?.context.tick.pose,
+            world: sample.obstacles.to_vec(),
+            width: self.width,
+            speed: sample.speed,
+            settings: AseSettings::from(&episode.p0.ase),
+        })
+    }
+
+    /// Puts the recalled P in force and retries with it; `false` if it is refused.
+    fn use_recalled(&mut self, shared: &Shared, r: &Recalled) -> bool {
         let applied = shared.params.update(|p| {
             *p = r.params.apply(p)?;
             Ok(())
         });
         if applied.is_err() {
-            return None;
+            return false;
         }
-        episode.ase = Some(ase);
         shared
             .ase
             .update(|e| e.recalled = Some((r.params, r.similarity)));
@@ -634,7 +733,25 @@ impl Recovery {
             format_args!("ASE recall sim {:.2} e{:.2}", r.similarity, r.params.eta),
         );
         self.detector.begin(r.params);
-        Some(Verdict::Drive)
+        true
+    }
+}
+
+/// Keeps the captioned scene of the episode's first failure, in the episode and its log
+/// (a caption that failed is reported).
+fn keep_scene(shared: &Shared, episode: &mut Episode, scene: Result<Scene, String>) {
+    match scene {
+        Ok(scene) => {
+            let (caption, captioner) = (scene.caption.clone(), scene.captioner().to_owned());
+            shared.ase.update(|e| {
+                e.scene = Some(caption);
+                e.captioner = Some(captioner);
+            });
+            episode.scene = Some(scene);
+        }
+        Err(e) => shared
+            .events
+            .emit(Severity::Warning, format_args!("memory: no caption: {e}")),
     }
 }
 
@@ -657,12 +774,15 @@ fn restore(p: &mut PlannerParams, p0: &PlannerParams) -> Result<(), ParamError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::{AseConfig, CaptionsKind};
     use crate::events::Events;
     use nalgebra::Vector2;
     use serp_core::ase::OfflineAdvisor;
     use serp_core::kinematics::Control;
     use serp_core::mpc::{RefPoint, StepInput};
     use serp_core::vehicle::VehicleProfile;
+    use serp_llm::OpenAiSettings;
+    use serp_llm::loopback::{LoopbackServer, ScriptedResponse};
 
     const GOAL: Goal = Goal {
         x: 5.0,
@@ -749,13 +869,32 @@ mod tests {
         panic!("the memory stayed locked");
     }
 
+    /// A directory for a memory, and the shared state at the default P⁽⁰⁾ (with its events).
+    fn at_p0() -> (
+        tempfile::TempDir,
+        Shared,
+        tokio::sync::mpsc::Receiver<crate::events::Event>,
+    ) {
+        let (events, rx) = Events::new(64);
+        let shared = Shared::new("t".into(), 0, PlannerParams::default(), true, events);
+        (tempfile::tempdir().unwrap(), shared, rx)
+    }
+
+    /// The last episode retries with `verified`, recalled for a scene alike, without an epoch.
+    fn assert_recalled(shared: &Shared, verified: Tunables) {
+        assert_eq!(Tunables::of(&shared.params.get()), verified);
+        let episode = shared.ase.episodes().pop().unwrap();
+        let (recalled, similarity) = episode.recalled.unwrap();
+        assert_eq!(recalled, verified);
+        assert!(similarity > 0.99, "{similarity}");
+        assert!(episode.epochs.is_empty());
+    }
+
     #[test]
     fn verified_parameters_are_remembered_and_recalled_in_the_same_scene() {
-        let dir = tempfile::tempdir().unwrap();
+        let (dir, shared, _rx) = at_p0();
         let path = dir.path().join("params.mem");
-        let (events, _rx) = Events::new(64);
         let p0 = PlannerParams::default();
-        let shared = Shared::new("t".into(), 0, p0, true, events);
         let mut mpc = solved_mpc(p0);
         let memory = ParamMemory::open(&path, "t").unwrap();
         let mut recovery = Recovery::new(&mpc, offline(Some(memory))).unwrap();
@@ -794,17 +933,89 @@ mod tests {
             }
         };
         assert_eq!(verdict, Verdict::Drive, "recalled: no epoch, no hold");
-        assert_eq!(Tunables::of(&shared.params.get()), verified);
-        let episode = shared.ase.episodes().pop().unwrap();
-        let (recalled, similarity) = episode.recalled.unwrap();
-        assert_eq!(recalled, verified);
-        assert!(similarity > 0.99, "{similarity}");
-        assert!(episode.epochs.is_empty());
+        assert_recalled(&shared, verified);
         // Reaching the goal verifies the recalled P without an epoch.
         recovery.arrived(&shared);
         assert_eq!(
             shared.ase.episodes().pop().unwrap().end,
             EpisodeEnd::Verified
+        );
+    }
+
+    /// How long the loopback VLM takes to caption.
+    const VLM_DELAY: Duration = Duration::from_millis(800);
+
+    /// The memory at `path` captioning with the VLM at `server`.
+    fn vlm_memory(path: &std::path::Path, server: &LoopbackServer, mpc: &Mpc) -> ParamMemory {
+        let ase = AseConfig {
+            captions: CaptionsKind::Vlm,
+            openai: Some(OpenAiSettings {
+                base_url: server.base_url(),
+                model: "vlm-test".into(),
+                max_retries: 0,
+                ..OpenAiSettings::default()
+            }),
+            ..AseConfig::default()
+        };
+        let vlm = crate::param_memory::captioner(&ase, &mpc.robot().footprint).unwrap();
+        reopen(path).with_captioner(vlm)
+    }
+
+    /// Stalls while the VLM takes its time: the loop is told to hold at once, and the epoch
+    /// (or recall) comes back once the caption is there.
+    fn stall_off_thread(
+        recovery: &mut Recovery,
+        shared: &Shared,
+        mpc: &mut Mpc,
+        t: f64,
+    ) -> Verdict {
+        let began = Instant::now();
+        stall(recovery, shared, mpc, t);
+        assert!(
+            began.elapsed() < VLM_DELAY,
+            "the control thread waited for the VLM"
+        );
+        assert_eq!(recovery.poll(shared), Verdict::Hold);
+        collect(recovery, shared)
+    }
+
+    #[test]
+    fn a_vlm_captions_the_first_failure_off_the_control_thread_and_is_recalled_after_a_restart() {
+        let caption = "A corridor 2 m wide with a box 1.5 m ahead leaving no gap the robot fits.";
+        let reply = ScriptedResponse::completion(caption).with_delay(VLM_DELAY);
+        let server = LoopbackServer::start(vec![reply; 2]).unwrap();
+        let (dir, shared, _rx) = at_p0();
+        let path = dir.path().join("params.mem");
+        let p0 = PlannerParams::default();
+        let mut mpc = solved_mpc(p0);
+        let memory = vlm_memory(&path, &server, &mpc);
+        let mut recovery = Recovery::new(&mpc, offline(Some(memory))).unwrap();
+        recovery.restart(&shared, &p0);
+        let verdict = stall_off_thread(&mut recovery, &shared, &mut mpc, 0.0);
+        assert_eq!(verdict, Verdict::Drive, "nothing remembered: the epoch ran");
+        let episode = shared.ase.episodes().pop().unwrap();
+        assert_eq!(episode.epochs.len(), 1);
+        assert_eq!(episode.scene.as_deref(), Some(caption));
+        assert_eq!(episode.captioner.as_deref(), Some("vlm:vlm-test"));
+        recovery.arrived(&shared);
+        let verified = Tunables::of(&shared.params.get());
+        drop(recovery);
+
+        // Restarted with P⁽⁰⁾: the same stall, the same caption, the remembered P.
+        let memory = vlm_memory(&path, &server, &mpc);
+        shared.params.update(|p| restore(p, &p0)).unwrap();
+        let mut recovery = Recovery::new(&mpc, offline(Some(memory))).unwrap();
+        recovery.restart(&shared, &p0);
+        let verdict = stall_off_thread(&mut recovery, &shared, &mut mpc, 100.0);
+        assert_eq!(verdict, Verdict::Drive, "recalled: retry, no epoch");
+        assert_recalled(&shared, verified);
+        assert_eq!(server.requests().len(), 2);
+        drop(recovery);
+        let store = serp_memory::Store::read(&path).unwrap();
+        let entry = &store.entries[0];
+        assert_eq!(
+            (entry.caption.as_str(), entry.embedding.captioner.as_str()),
+            (caption, "vlm:vlm-test")
         );
     }
 
