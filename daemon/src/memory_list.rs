@@ -37,6 +37,8 @@ struct Listed<'a> {
     caption: &'a str,
     /// Which embedder made the stored embedding.
     embedder: &'a str,
+    /// Which captioner wrote the caption (`describer`, `vlm:<model>`).
+    captioner: &'a str,
 }
 
 /// The JSON listing.
@@ -110,6 +112,7 @@ fn listed(e: &Entry) -> Listed<'_> {
         pose: e.pose,
         caption: &e.caption,
         embedder: &e.embedding.embedder,
+        captioner: &e.embedding.captioner,
     }
 }
 
@@ -214,6 +217,7 @@ mod tests {
         assert_eq!(first["params"]["eta"], 0.3162);
         assert_eq!(first["robot_id"], "hunter-7");
         assert!(first["embedder"].as_str().is_some() && first.get("vector").is_none());
+        assert_eq!(first["captioner"], serp_memory::DESCRIBER);
         assert_eq!(doc["damage"][0]["kind"], "torn_tail");
         let missing = list(&dir.path().join("none.mem"), Format::Text).unwrap_err();
         assert!(missing.contains("none.mem"), "{missing}");
