@@ -61,6 +61,8 @@ pub enum ParamId {
     StepMax,
     /// ASE: progress towards the goal past a failure that verifies the retry.
     PassDist,
+    /// ASE: how far the robot reverses after a stall or near collision before a retry.
+    BackupDist,
 }
 
 /// When a change to a parameter can take effect.
@@ -130,7 +132,7 @@ use Scope::{Live, Restart};
 /// Every planner tunable, in fixed order (index = `ParamId as usize`).
 /// Columns: id, MAVLink name, config key, unit, (min, max, default), integer, scope, meaning.
 #[rustfmt::skip]
-pub const TABLE: [ParamSpec; 25] = [
+pub const TABLE: [ParamSpec; 26] = [
     spec(P::QS, "MPC_Q_S", "q_s", "1/m^2", (0.0, 100.0, 1.0), false, Live,
         "weight of the squared deviation from the reference path states"),
     spec(P::PV, "MPC_P_V", "p_v", "s^2/m^2", (0.0, 100.0, 1.0), false, Live,
@@ -181,6 +183,8 @@ pub const TABLE: [ParamSpec; 25] = [
         "largest factor by which one epoch may change a tuned value or loss weight"),
     spec(P::PassDist, "ASE_PASS_DIST", "pass_dist", "m", (0.5, 100.0, 3.0), false, Live,
         "a retry that gets this much closer to the goal than where it failed is verified"),
+    spec(P::BackupDist, "ASE_BACKUP_DIST", "backup_dist", "m", (0.0, 5.0, 1.0), false, Live,
+        "after a stall or near collision, reverse this far (straight) before the retry; 0: no"),
 ];
 
 impl ParamId {
@@ -339,6 +343,8 @@ pub struct AseParams {
     pub step_max: f64,
     /// See [`ParamId::PassDist`] [m].
     pub pass_dist: f64,
+    /// See [`ParamId::BackupDist`] [m].
+    pub backup_dist: f64,
 }
 
 impl Default for AseParams {
@@ -376,6 +382,7 @@ impl Default for PlannerParams {
                 il_every: 0,
                 step_max: 0.0,
                 pass_dist: 0.0,
+                backup_dist: 0.0,
             },
         };
         for s in &TABLE {
@@ -414,6 +421,7 @@ impl PlannerParams {
             P::IlEvery => self.ase.il_every as f64,
             P::StepMax => self.ase.step_max,
             P::PassDist => self.ase.pass_dist,
+            P::BackupDist => self.ase.backup_dist,
         }
     }
 
@@ -471,6 +479,7 @@ impl PlannerParams {
             P::IlEvery => self.ase.il_every = value as usize,
             P::StepMax => self.ase.step_max = value,
             P::PassDist => self.ase.pass_dist = value,
+            P::BackupDist => self.ase.backup_dist = value,
         }
     }
 }

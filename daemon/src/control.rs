@@ -22,6 +22,7 @@ use crate::state::{ActiveGoal, HoldReason, Mode, NavKind, NavRequest, Shared, St
 use nalgebra::Vector2;
 use serp_core::ase::failure::Sample;
 use serp_core::closed_loop::Sensor;
+use serp_core::footprint::Footprint;
 use serp_core::kinematics::{Control, Pose};
 use serp_core::mpc::{ConfigError, Mpc, RefPoint, RobotModel, StepInput};
 use serp_core::reference::PathTracker;
@@ -356,10 +357,18 @@ impl<B: Base> ControlLoop<B> {
                 return stop;
             }
         }
+        let params = *self.mpc.params();
+        let (footprint, world) = (&self.robot.footprint, &self.world);
+        let clearance = |p: Pose| footprint_clearance(footprint, world, p);
+        if let Some(reverse) = self
+            .recovery
+            .backing_up(&self.shared, pose, clearance, &params)
+        {
+            return reverse;
+        }
         let Some(tracker) = self.tracker.as_mut() else {
             return stop; // waiting for the navigator's first path
         };
-        let params = self.mpc.params();
         let decel = 0.5 * self.robot.max_accel;
         tracker.reference(
             pose,
@@ -396,11 +405,7 @@ impl<B: Base> ControlLoop<B> {
 
     /// Smallest signed distance from the footprint at `pose` to the perceived points [m].
     fn clearance(&self, pose: Pose) -> f64 {
-        let footprint = &self.robot.footprint;
-        self.world
-            .iter()
-            .map(|p| footprint.signed_distance(pose, *p))
-            .fold(f64::INFINITY, f64::min)
+        footprint_clearance(&self.robot.footprint, &self.world, pose)
     }
 
     fn solve(&mut self, pose: Pose) -> Control {
@@ -472,4 +477,12 @@ impl<B: Base> ControlLoop<B> {
         }
         *crate::state::lock(&self.shared.status) = *s;
     }
+}
+
+/// Smallest signed distance from `footprint` at `pose` to the `world` points [m].
+fn footprint_clearance(footprint: &Footprint, world: &[Vector2<f64>], pose: Pose) -> f64 {
+    world
+        .iter()
+        .map(|p| footprint.signed_distance(pose, *p))
+        .fold(f64::INFINITY, f64::min)
 }

@@ -7,6 +7,7 @@
 //! link (MAVLink), the perception feed receiver and the base watcher; they share
 //! [`state::Shared`]. Motion reaches the base only through [`safety::Safety`].
 
+pub mod backup;
 pub mod config;
 pub mod control;
 pub mod control_socket;

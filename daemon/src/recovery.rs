@@ -16,7 +16,8 @@
 //! an AD step, or at `k ∈ X` the advisor, which may be an LLM taking seconds — runs on a
 //! thread of its own, so the loop keeps ticking (and holding) meanwhile. The new P goes into
 //! the [`ParamStore`](crate::state::ParamStore) like an operator's PARAM_SET, so the MAVLink
-//! parameter list and dumps show it, and the robot retries *from where it stopped*: the
+//! parameter list and dumps show it, and the robot retries *from where it stopped* — after a
+//! stall or near collision first reversing `ASE_BACKUP_DIST` ([`crate::backup`]): the
 //! retry is verified when it gets `ASE_PASS_DIST` closer to the goal than where it last
 //! failed (the obstacle is behind it: the local plan worked), or reaches the goal, with no
 //! failure. A course with several obstacles thus gets one episode per obstacle, each
@@ -39,6 +40,7 @@
 //! ASE thread captions and recalls before the epoch — it sends back the recalled parameters
 //! instead of an epoch when the memory has some — while the loop holds as for any epoch.
 
+use crate::backup::Backup;
 use crate::events::Severity;
 use crate::param_memory::{ParamMemory, Recalled, Scene, footprint_width};
 use crate::state::{Goal, Shared, lock};
@@ -47,10 +49,10 @@ use serde::{Deserialize, Serialize};
 use serp_core::ase::failure::Sample;
 use serp_core::ase::{
     Advisor, AdvisorContext, AdvisorError, Ase, AseError, AseSettings, Epoch, EpochInput,
-    EpochRecord, Evaluation, Failure, FailureDetector, FailureThresholds, Outcome, Status,
-    Tunables,
+    EpochRecord, Evaluation, Failure, FailureDetector, FailureKind, FailureThresholds, Outcome,
+    Status, Tunables,
 };
-use serp_core::kinematics::Pose;
+use serp_core::kinematics::{Control, Pose};
 use serp_core::mpc::Mpc;
 use serp_core::params::{ParamError, PlannerParams};
 use serp_core::sensitivity::{LossWeights, Sensitivity};
@@ -61,6 +63,9 @@ use std::time::{Duration, Instant, SystemTime};
 
 /// Episodes the [`AseLog`] keeps (oldest dropped first).
 pub const EPISODES_KEPT: usize = 16;
+
+/// How far behind the robot a reverse checks the clearance [m].
+const BEHIND: f64 = 0.1;
 
 /// Ticks of history a failure's context carries (5 s at 50 Hz).
 const HISTORY_TICKS: usize = 250;
@@ -355,6 +360,11 @@ pub struct Recovery {
     width: f64,
     /// `ASE_PASS_DIST` [m].
     pass_dist: f64,
+    /// `ASE_BACKUP_DIST` and `ASE_CLEAR_MIN` [m].
+    backup_dist: f64,
+    clear_min: f64,
+    /// The reverse before the running retry, while it lasts.
+    backup: Option<Backup>,
 }
 
 impl Recovery {
@@ -378,6 +388,9 @@ impl Recovery {
             memory,
             width: footprint_width(&mpc.robot().footprint),
             pass_dist: mpc.params().ase.pass_dist,
+            backup_dist: mpc.params().ase.backup_dist,
+            clear_min: mpc.params().ase.clear_min,
+            backup: None,
         })
     }
 
@@ -394,6 +407,7 @@ impl Recovery {
     /// Takes new thresholds from changed parameters.
     pub fn set_params(&mut self, params: &PlannerParams) -> Result<(), String> {
         self.pass_dist = params.ase.pass_dist;
+        (self.backup_dist, self.clear_min) = (params.ase.backup_dist, params.ase.clear_min);
         self.detector
             .set_thresholds(FailureThresholds::from(&params.ase))
             .map_err(|e| e.to_string())
@@ -402,6 +416,7 @@ impl Recovery {
     /// A new goal began, or the goal was dropped (kill, hold, new goal): an episode in
     /// progress is abandoned and the detector starts over.
     pub fn restart(&mut self, shared: &Shared, params: &PlannerParams) {
+        self.backup = None;
         if self.episode.take().is_some() {
             shared.ase.update(|e| e.end = EpisodeEnd::Abandoned);
             shared.events.emit(
@@ -678,8 +693,49 @@ impl Recovery {
                 })
             });
         }
-        self.detector.begin(epoch.params);
+        self.begin_retry(epoch.params);
         Verdict::Drive
+    }
+
+    /// Starts watching a retry with `params`, after a reverse if the failure was a stall or
+    /// a near collision ([`crate::backup`]).
+    fn begin_retry(&mut self, params: Tunables) {
+        let wedged = self.detector.failure().is_some_and(|f| {
+            matches!(
+                f.kind,
+                FailureKind::Stationary | FailureKind::Collision | FailureKind::Clearance
+            )
+        });
+        self.backup = (wedged && self.backup_dist > 0.0).then(|| Backup::new(self.backup_dist));
+        self.detector.begin(params);
+    }
+
+    /// While the retry's reverse runs, its command at `pose` (`clearance`: the footprint's
+    /// at a pose [m], asked here and [`BEHIND`] further back); `None` when driving normally.
+    /// The stall clock starts when the reverse ends.
+    pub fn backing_up(
+        &mut self,
+        shared: &Shared,
+        pose: Pose,
+        clearance: impl Fn(Pose) -> f64,
+        params: &PlannerParams,
+    ) -> Option<Control> {
+        let (now, clear_min) = (self.clock(), self.clear_min);
+        let backup = self.backup.as_mut()?;
+        let (s, c) = pose.theta.sin_cos();
+        let back = Pose::new(pose.x - BEHIND * c, pose.y - BEHIND * s, pose.theta);
+        let clearance = (clearance(pose), clearance(back));
+        match backup.command(now, pose, clearance, clear_min) {
+            Ok(c) => Some(c),
+            Err(ended) => {
+                self.backup = None;
+                shared
+                    .events
+                    .emit(Severity::Info, format_args!("ASE retry after {ended}"));
+                self.detector.begin(Tunables::of(params));
+                None
+            }
+        }
     }
 
     /// Captions the scene of the episode's first failure (at `sample`); if the memory holds
@@ -732,7 +788,7 @@ impl Recovery {
             Severity::Notice,
             format_args!("ASE recall sim {:.2} e{:.2}", r.similarity, r.params.eta),
         );
-        self.detector.begin(r.params);
+        self.begin_retry(r.params);
         true
     }
 }
@@ -1019,9 +1075,19 @@ mod tests {
         );
     }
 
-    #[test]
-    fn a_retry_that_gets_past_the_failure_verifies_and_the_next_failure_starts_afresh() {
-        let (events, _rx) = Events::new(64);
+    /// After the first stall of a drive with the default parameters and its epoch.
+    struct Retrying {
+        shared: Shared,
+        mpc: Mpc,
+        recovery: Recovery,
+        p0: PlannerParams,
+        /// When the stall fired [s].
+        t: f64,
+        _events: tokio::sync::mpsc::Receiver<crate::events::Event>,
+    }
+
+    fn retrying() -> Retrying {
+        let (events, rx) = Events::new(64);
         let p0 = PlannerParams::default();
         let shared = Shared::new("t".into(), 0, p0, true, events);
         let mut mpc = solved_mpc(p0);
@@ -1029,6 +1095,25 @@ mod tests {
         recovery.restart(&shared, &p0);
         let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
         assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
+        Retrying {
+            shared,
+            mpc,
+            recovery,
+            p0,
+            t,
+            _events: rx,
+        }
+    }
+
+    #[test]
+    fn a_retry_that_gets_past_the_failure_verifies_and_the_next_failure_starts_afresh() {
+        let Retrying {
+            shared,
+            mut mpc,
+            mut recovery,
+            t,
+            ..
+        } = retrying();
         let evolved = shared.params.get();
         // Driving on, 5 m from the goal where it failed: verified once 3 m closer.
         let driving = |t: f64, to_goal: f64| Sample {
@@ -1066,6 +1151,35 @@ mod tests {
         assert_eq!(episodes.len(), 2);
         assert_eq!(episodes[1].initial, Tunables::of(&evolved));
         assert_eq!(episodes[1].epochs[0].record.k, 0);
+    }
+
+    #[test]
+    fn a_retry_after_a_stall_first_reverses_its_distance() {
+        let Retrying {
+            shared,
+            mut mpc,
+            mut recovery,
+            p0,
+            ..
+        } = retrying();
+        let open = |_: Pose| 1.0;
+        let reverse = recovery.backing_up(&shared, Pose::default(), open, &p0);
+        assert!(
+            reverse.is_some_and(|c| c.v < 0.0 && c.steer == 0.0),
+            "{reverse:?}"
+        );
+        let half = Pose::new(-0.5, 0.0, 0.0);
+        assert!(recovery.backing_up(&shared, half, open, &p0).is_some());
+        let done = Pose::new(-p0.ase.backup_dist, 0.0, 0.0);
+        assert_eq!(recovery.backing_up(&shared, done, open, &p0), None);
+        assert_eq!(recovery.backing_up(&shared, done, open, &p0), None, "once");
+        // Blocked behind: a second stall's reverse ends at once.
+        let later = recovery.clock() + 1.0;
+        stall(&mut recovery, &shared, &mut mpc, later);
+        assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
+        let wall_behind = |p: Pose| if p.x < 0.0 { 0.01 } else { 0.5 };
+        let at = Pose::default();
+        assert_eq!(recovery.backing_up(&shared, at, wall_behind, &p0), None);
     }
 
     #[test]

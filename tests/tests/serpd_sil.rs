@@ -606,10 +606,8 @@ fn mavproxy_connects_and_fetches_the_parameter_table_at_once() {
 /// corridor's box; a short stall window keeps the run short.
 const NEUPAN_WEIGHTS: &str = "[mpc]\neta = 10.0\nd_max = 1.0\n\n[mpc.ase]\nstall_time = 2.5\n";
 
-/// Past both boxes, before the 1.2 m door at x = 12 m [m]. Through that door ASE is not
-/// yet reliable with these weights (the inflated A* grid closes it now and then, and with
-/// d_max = 1 m the Hunter stalls 0.8 m before it); the test is about the box.
-const GOAL_PAST_THE_BOXES: f64 = 10.5;
+/// The corridor's far end, past both boxes and the 1.2 m door [m].
+const CORRIDOR_END: f64 = 16.0;
 
 #[test]
 fn ase_repairs_weights_that_stall_the_robot_and_reaches_the_goal() {
@@ -621,7 +619,7 @@ fn ase_repairs_weights_that_stall_the_robot_and_reaches_the_goal() {
     });
     let before = rig.ask(json!({"op": "params"}));
     assert_eq!(before["values"]["MPC_ETA"].as_f64(), Some(10.0));
-    assert!(rig.goal(GOAL_PAST_THE_BOXES, 0.0));
+    assert!(rig.goal(CORRIDOR_END, 0.0));
     rig.expect_text("failure: stationary", 40.0);
     let stalled = rig.latest();
     assert!(
@@ -632,7 +630,7 @@ fn ase_repairs_weights_that_stall_the_robot_and_reaches_the_goal() {
     rig.expect_text("ASE verified", 120.0);
     rig.expect_text("goal reached", 150.0);
     let end = rig.latest();
-    assert!(x(&end) > GOAL_PAST_THE_BOXES - 0.5, "{end}");
+    assert!(x(&end) > CORRIDOR_END - 0.5, "{end}");
     assert_eq!(end["errors"], 0, "{end}");
 
     // The evolved values are live in PARAM and in the field dump with their history.
