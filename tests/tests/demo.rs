@@ -8,8 +8,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Instant;
 
-/// The demo's `--timeout` here [s]: the corridor takes ≈ 20 s.
-const TIMEOUT: f64 = 60.0;
+/// The demo's `--timeout` here [s] (its default): the corridor takes ≈ 20 s, and up to a
+/// minute more if the robot stalls (under load, now and then, before the 1.2 m door) and
+/// ASE repairs it (each epoch: a 5 s stall window, a 1 m reverse, the approach again).
+const TIMEOUT: f64 = 90.0;
 
 /// `serpd demo ARGS`, with serp-sim's directory first on PATH (the demo looks next to
 /// `serpd` first; prebuilt binaries from `SERP_*_BIN` may live apart). Returns its output and
@@ -68,13 +70,15 @@ fn the_demo_drives_the_corridor_to_its_goal_and_writes_a_report_and_a_plot() {
     let time = r["time_to_goal_s"].as_f64().unwrap_or(f64::NAN);
     assert!(time > 0.0 && time < TIMEOUT, "time to goal {time}: {r}");
     let driven = r["path_length_m"].as_f64().unwrap_or(f64::NAN);
+    let events = r["events"].to_string();
+    // Each retry's reverse adds its way back and forth (ASE_BACKUP_DIST = 1 m).
+    let reverses = events.matches("ASE retry after reversing").count() as f64;
     assert!(
-        (14.0..20.0).contains(&driven),
-        "15 m from start to goal: {r}"
+        (14.0..20.0 + 2.0 * reverses).contains(&driven),
+        "15 m from start to goal, {reverses} reverses: {r}"
     );
     assert!(r["min_clearance_m"].as_f64() > Some(0.0), "{r}");
     assert!(r["daemon"]["ticks"].as_u64() > Some(500), "{r}");
-    let events = r["events"].to_string();
     assert!(events.contains("goal reached"), "{r}");
 
     let png = std::fs::read(report.with_extension("png")).expect("the PNG next to the report");
