@@ -1086,7 +1086,8 @@ mod tests {
         _events: tokio::sync::mpsc::Receiver<crate::events::Event>,
     }
 
-    fn retrying() -> Retrying {
+    /// The first stall of a drive with the default parameters, its epoch still out.
+    fn stalled() -> Retrying {
         let (events, rx) = Events::new(64);
         let p0 = PlannerParams::default();
         let shared = Shared::new("t".into(), 0, p0, true, events);
@@ -1094,7 +1095,6 @@ mod tests {
         let mut recovery = Recovery::new(&mpc, offline(None)).unwrap();
         recovery.restart(&shared, &p0);
         let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
-        assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
         Retrying {
             shared,
             mpc,
@@ -1103,6 +1103,13 @@ mod tests {
             t,
             _events: rx,
         }
+    }
+
+    /// [`stalled`], its epoch back and the retry driving.
+    fn retrying() -> Retrying {
+        let mut r = stalled();
+        assert_eq!(collect(&mut r.recovery, &r.shared), Verdict::Drive);
+        r
     }
 
     #[test]
@@ -1184,13 +1191,13 @@ mod tests {
 
     #[test]
     fn an_abandoned_episode_never_feeds_its_epoch_to_the_next() {
-        let (events, _rx) = Events::new(64);
-        let first = PlannerParams::default();
-        let shared = Shared::new("t".into(), 0, first, true, events);
-        let mut mpc = solved_mpc(first);
-        let mut recovery = Recovery::new(&mpc, offline(None)).unwrap();
-        recovery.restart(&shared, &first);
-        let t = stall(&mut recovery, &shared, &mut mpc, 0.0);
+        let Retrying {
+            shared,
+            mut recovery,
+            p0: first,
+            t,
+            ..
+        } = stalled();
         // A kill while the epoch is out: abandoned; its result stays queued on the channel.
         recovery.restart(&shared, &first);
         std::thread::sleep(Duration::from_millis(50));
