@@ -49,6 +49,9 @@
 //! vision = false                    # openai: attach a PNG of the local map (VLMs)
 //! # memory = "/var/lib/serpd/params.mem"   # parameter memory (recall P where it worked); off if unset
 //! captions = "describer"            # memory's scene captions: "describer" (rules) or "vlm" ([ase.openai])
+//! embedder = "hash"                 # caption embeddings: "hash" (word hashing) or "minilm" (needs --features minilm)
+//! # minilm_dir = "/var/lib/serpd/all-minilm-l6-v2"  # default: where scripts/fetch-minilm puts it
+//! recall_similarity = 0.8           # least cosine of two captions for a recall (MiniLM: ≈ 0.98)
 //! [ase.openai]                      # any OpenAI-compatible server (vLLM, Ollama, …)
 //! base_url = "http://127.0.0.1:8000/v1"
 //! model = "gpt-4o-mini"
@@ -198,8 +201,8 @@ pub struct SafetyConfig {
     pub arm_at_start: bool,
 }
 
-/// Local replanning: which advisor the IL epochs ask.
-#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+/// Local replanning: which advisor the IL epochs ask, and the parameter memory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AseConfig {
     /// The advisor.
@@ -212,6 +215,42 @@ pub struct AseConfig {
     pub memory: Option<PathBuf>,
     /// Who captions the memory's scenes.
     pub captions: CaptionsKind,
+    /// What embeds the memory's captions.
+    pub embedder: EmbedderKind,
+    /// With `embedder = "minilm"`: the model's directory (`scripts/fetch-minilm DIR`);
+    /// none: serp-embed's default (`$SERP_MINILM_DIR`, else `~/.cache/serp/all-minilm-l6-v2`).
+    pub minilm_dir: Option<PathBuf>,
+    /// The least cosine similarity of a remembered caption to the current one for its P to
+    /// be recalled, in (0, 1]. The embedders differ: the hash embedder scores the same kind
+    /// of scene ≈ 0.87–0.95, MiniLM ≈ 0.99, and other kinds of scene ≤ 0.85 and ≤ 0.98.
+    pub recall_similarity: f32,
+}
+
+impl Default for AseConfig {
+    fn default() -> Self {
+        AseConfig {
+            advisor: AdvisorKind::default(),
+            vision: false,
+            openai: None,
+            memory: None,
+            captions: CaptionsKind::default(),
+            embedder: EmbedderKind::default(),
+            minilm_dir: None,
+            recall_similarity: serp_memory::RecallConfig::default().min_similarity,
+        }
+    }
+}
+
+/// What embeds captions for the parameter memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EmbedderKind {
+    /// [`serp_embed::HashEmbedder`]: shared wording, no language model; microseconds.
+    #[default]
+    Hash,
+    /// all-MiniLM-L6-v2 on candle (serpd built with `--features minilm`); ≈ 16 ms a
+    /// caption, so scenes are embedded on the ASE thread.
+    Minilm,
 }
 
 /// Who captions scenes for the parameter memory.
@@ -375,6 +414,19 @@ impl Config {
 
     fn check_ase(&self) -> Result<(), Invalid> {
         let ase = &self.ase;
+        if ase.embedder == EmbedderKind::Minilm && !cfg!(feature = "minilm") {
+            return Err(invalid(
+                "ase.embedder",
+                "\"minilm\" needs serpd built with `--features minilm`",
+            ));
+        }
+        let similarity = ase.recall_similarity;
+        if !(similarity > 0.0 && similarity <= 1.0) {
+            return Err(invalid(
+                "ase.recall_similarity",
+                format!("{similarity} must be in (0, 1]"),
+            ));
+        }
         if ase.captions == CaptionsKind::Vlm && ase.openai.is_none() {
             return Err(invalid(
                 "ase.captions",
@@ -629,5 +681,35 @@ mod tests {
             e.field == "ase.openai" && e.message.contains("ftp://x"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn the_memory_embeds_with_the_hash_embedder_unless_minilm_is_built_and_asked_for() {
+        let (text, _) = profile("hunter2.toml");
+        let config = Config::parse(&text, "h.toml").unwrap();
+        assert_eq!(config.ase.embedder, EmbedderKind::Hash);
+        assert_eq!(config.ase.recall_similarity, 0.8);
+        let minilm = "[ase]\nembedder = \"minilm\"\nminilm_dir = \"/m\"\n\
+                      recall_similarity = 0.985\n\n[log]";
+        let parsed = Config::parse(&text.replacen("[log]", minilm, 1), "h.toml");
+        if cfg!(feature = "minilm") {
+            let config = parsed.unwrap();
+            assert_eq!(config.ase.embedder, EmbedderKind::Minilm);
+            assert_eq!(config.ase.minilm_dir.as_deref(), Some(Path::new("/m")));
+            assert_eq!(config.ase.recall_similarity, 0.985);
+        } else {
+            let e = parsed.unwrap_err();
+            assert_eq!(e.field, "ase.embedder", "{e}");
+            assert!(e.message.contains("--features minilm"), "{e}");
+        }
+        for bad in ["0", "1.5", "nan"] {
+            let e = error(
+                "[log]",
+                &format!("[ase]\nrecall_similarity = {bad}\n\n[log]"),
+            );
+            assert_eq!(e.field, "ase.recall_similarity", "{bad}: {e}");
+        }
+        let e = error("[log]", "[ase]\nembedder = \"bert\"\n\n[log]");
+        assert!(e.field.starts_with("ase.embedder"), "{e}");
     }
 }

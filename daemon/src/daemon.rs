@@ -9,7 +9,7 @@ use crate::control_socket;
 use crate::events::{Events, Severity};
 use crate::navigator::Navigator;
 use crate::operator::{self, Identity, Link, LinkConfig};
-use crate::param_memory::{ParamMemory, captioner};
+use crate::param_memory::ParamMemory;
 use crate::perception_feed;
 use crate::recovery::{AseParts, BoxedAdvisor};
 use crate::safety::StopReason;
@@ -100,11 +100,8 @@ impl Daemon {
         let advisor = advisor(&config, &robot)?;
         let memory = match &config.ase.memory {
             Some(path) => Some(
-                ParamMemory::open(path, &config.robot_id)
-                    .map_err(|e| RunError::Setup(format!("ase.memory: {e}")))?
-                    .with_captioner(
-                        captioner(&config.ase, &robot.footprint).map_err(RunError::Setup)?,
-                    ),
+                ParamMemory::configured(path, &config.robot_id, &config.ase, &robot.footprint)
+                    .map_err(|e| RunError::Setup(format!("ase.memory: {e}")))?,
             ),
             None => None,
         };

@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! serpd memory memorize [--config PATH] [--scenario PATH] [--goal X Y] [--points N] [--store FILE]
-//! serpd memory import DUMP.json [--store FILE] [--config PATH]
+//! serpd memory import DUMP.json [--store FILE] [--config PATH]   # embeds with the config's embedder
 //! serpd memory list [--store FILE] [--config PATH] [--format text|json]
 //! ```
 //!
@@ -18,7 +18,7 @@ use crate::demo::{Setup, finite, say};
 use crate::memorize::memorize;
 use crate::memory_import::{ImportError, import};
 use crate::memory_list::Format;
-use crate::param_memory::{ParamMemory, captioner};
+use crate::param_memory::{ParamMemory, embedder};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -108,8 +108,11 @@ pub fn run(command: MemoryCommand) -> Result<(), MemoryError> {
     match command {
         MemoryCommand::Memorize(options) => run_memorize(&options),
         MemoryCommand::Import { dump, at } => {
-            let store = store_path(&at, None)?;
-            let done = import(&dump, &store).map_err(|e| match e {
+            let config = config_if_any(&at)?;
+            let store = store_path(&at, config.as_ref())?;
+            let ase = config.map(|c| c.ase).unwrap_or_default();
+            let embedder = embedder(&ase).map_err(MemoryError::Usage)?;
+            let done = import(&dump, &store, &embedder).map_err(|e| match e {
                 ImportError::Dump(e) => MemoryError::Usage(e),
                 ImportError::Store(e) => MemoryError::Failed(e),
             })?;
@@ -135,11 +138,13 @@ fn run_memorize(options: &MemorizeOptions) -> Result<(), MemoryError> {
         .ok_or_else(|| MemoryError::Usage("memorize needs a goal".into()))?;
     let mut course =
         Course::new(&setup.scenario, &setup.file, &config, goal).map_err(MemoryError::Usage)?;
-    let captioner =
-        captioner(&config.ase, &course.robot().footprint).map_err(MemoryError::Usage)?;
-    let memory = ParamMemory::open(&store, &config.robot_id)
-        .map_err(MemoryError::Failed)?
-        .with_captioner(captioner);
+    let memory = ParamMemory::configured(
+        &store,
+        &config.robot_id,
+        &config.ase,
+        &course.robot().footprint,
+    )
+    .map_err(MemoryError::Failed)?;
     say(format_args!(
         "memorize: {} to ({}, {}) into {}",
         setup.file,
@@ -175,6 +180,15 @@ fn store_path(at: &StoreArgs, config: Option<&Config>) -> Result<PathBuf, Memory
             at.config.display()
         ))
     })
+}
+
+/// The config at `--config`; none when that is the default path and nothing is there (a
+/// store given by `--store` then embeds with the default embedder).
+fn config_if_any(at: &StoreArgs) -> Result<Option<Config>, MemoryError> {
+    if at.config == Path::new(config::DEFAULT_PATH) && !at.config.exists() {
+        return Ok(None);
+    }
+    load(&at.config).map(Some)
 }
 
 fn load(path: &Path) -> Result<Config, MemoryError> {

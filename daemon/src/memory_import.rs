@@ -5,7 +5,7 @@
 //! weights of its verified epoch (the last), `Verified { epochs: n }` with its n epochs, the
 //! pose of its first failure, the time it started, the dump's robot id and the source
 //! `import:<file name>`. The caption is embedded as the daemon embeds its own
-//! ([`ParamMemory::captioned`]), labelled with the episode's captioner (the describer for
+//! ([`ParamMemory::captioned`], the config's `[ase] embedder`), labelled with the episode's captioner (the describer for
 //! dumps that do not name one).
 //!
 //! Skipped and counted: episodes that did not verify, episodes without a caption (no memory
@@ -21,7 +21,7 @@
 //! wrong, and nothing is written.
 
 use crate::dump::parse_rfc3339;
-use crate::param_memory::{ParamMemory, Record, Scene};
+use crate::param_memory::{ParamMemory, Record, Scene, SharedEmbedder};
 use crate::recovery::EpisodeEnd;
 use serde::Deserialize;
 use serde::de::IgnoredAny;
@@ -119,8 +119,13 @@ struct Pending {
     record: Record,
 }
 
-/// Imports the dump at `dump` into the store at `store` (see the module doc).
-pub fn import(dump: &Path, store: &Path) -> Result<Imported, ImportError> {
+/// Imports the dump at `dump` into the store at `store`, embedding with `embedder` (see
+/// the module doc).
+pub fn import(
+    dump: &Path,
+    store: &Path,
+    embedder: &SharedEmbedder,
+) -> Result<Imported, ImportError> {
     let file = dump.file_name().map_or_else(
         || dump.display().to_string(),
         |n| n.to_string_lossy().into(),
@@ -128,7 +133,9 @@ pub fn import(dump: &Path, store: &Path) -> Result<Imported, ImportError> {
     let bad = |e: String| ImportError::Dump(format!("{}: {e}", dump.display()));
     let text = std::fs::read_to_string(dump).map_err(|e| bad(format!("cannot read: {e}")))?;
     let (robot_id, pending, mut done) = check(&text, &file).map_err(bad)?;
-    let memory = ParamMemory::open(store, &robot_id).map_err(ImportError::Store)?;
+    let memory = ParamMemory::open(store, &robot_id)
+        .map_err(ImportError::Store)?
+        .with_embedder(embedder.clone());
     let scenes: Vec<Scene> = pending
         .iter()
         .map(|p| memory.captioned(p.pose, p.caption.clone()))
@@ -354,6 +361,11 @@ mod tests {
         ]
     }
 
+    /// The embedder of a default config.
+    fn hash() -> SharedEmbedder {
+        crate::param_memory::embedder(&crate::config::AseConfig::default()).unwrap()
+    }
+
     /// `text` written to `name` in a new directory; also returns the store path there.
     fn files(text: &str, name: &str) -> (tempfile::TempDir, PathBuf, PathBuf) {
         let dir = tempfile::tempdir().unwrap();
@@ -366,7 +378,7 @@ mod tests {
     #[test]
     fn a_verified_episode_becomes_an_entry_once() {
         let (_dir, dump, store) = files(&dump_text(&field_dump()), "field.json");
-        let done = import(&dump, &store).unwrap();
+        let done = import(&dump, &store, &hash()).unwrap();
         println!("{done}");
         let counts = (done.episodes, done.added, done.present);
         assert_eq!(counts, (3, 1, 0));
@@ -374,7 +386,7 @@ mod tests {
             (done.not_verified, done.no_caption, done.no_pose),
             (1, 1, 0)
         );
-        let again = import(&dump, &store).unwrap();
+        let again = import(&dump, &store, &hash()).unwrap();
         assert_eq!((again.added, again.present), (0, 1), "idempotent");
         let entries = Store::open(&store).unwrap().entries().to_vec();
         assert_eq!(entries.len(), 1);
@@ -403,7 +415,7 @@ mod tests {
             fields.remove("captioner");
         }
         let (_dir, dump, store) = files(&dump_of(history), "old.json");
-        let done = import(&dump, &store).unwrap();
+        let done = import(&dump, &store, &hash()).unwrap();
         assert_eq!((done.added, done.no_pose), (1, 1), "{done}");
         let entries = Store::open(&store).unwrap().entries().to_vec();
         assert_eq!(entries[0].pose, Pose::default());
@@ -414,7 +426,7 @@ mod tests {
     fn a_malformed_dump_names_the_file_and_the_field_and_writes_nothing() {
         let good = dump_text(&field_dump());
         let (_dir, dump, store) = files(&good, "good.json");
-        import(&dump, &store).unwrap();
+        import(&dump, &store, &hash()).unwrap();
         let before = std::fs::read(&store).unwrap();
         let started = &field_dump()[0].started;
         let mut nan = field_dump();
@@ -449,7 +461,7 @@ mod tests {
         ];
         for (text, words) in cases {
             std::fs::write(&dump, &text).unwrap();
-            let Err(ImportError::Dump(e)) = import(&dump, &store) else {
+            let Err(ImportError::Dump(e)) = import(&dump, &store, &hash()) else {
                 panic!("{words}: not a dump error");
             };
             assert!(
@@ -463,7 +475,7 @@ mod tests {
             );
         }
         let fresh = store.with_file_name("fresh.mem");
-        assert!(import(&dump, &fresh).is_err());
+        assert!(import(&dump, &fresh, &hash()).is_err());
         assert!(!fresh.exists(), "a malformed dump creates no store");
     }
 }

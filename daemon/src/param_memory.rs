@@ -5,10 +5,13 @@
 //! Scenes are captioned from the scan around the failure by the configured
 //! [`SceneCaptioner`] (`[ase] captions`): the deterministic [`SceneDescriber`] (corridor
 //! width, narrowest gap ahead, clutter, nearest obstacle, speed; cheap enough for the control
-//! thread), or a VLM ([`VlmCaptioner`], seconds: [`ParamMemory::captions_block`] tells the
-//! control loop to caption on the ASE thread). Captions are embedded by the deterministic
-//! [`HashEmbedder`]; a caption is only ever compared with captions of the same captioner
-//! (a VLM's fallback to the describer is labelled the describer's). The store is
+//! thread), or a VLM ([`VlmCaptioner`], seconds). Captions are embedded by the configured
+//! [`TextEmbedder`] (`[ase] embedder`): the deterministic [`HashEmbedder`] (microseconds),
+//! or all-MiniLM-L6-v2 (feature `minilm`, ≈ 16 ms). When either takes long,
+//! [`ParamMemory::scenes_block`] tells the control loop to caption, embed and recall on the
+//! ASE thread. A caption is only ever compared with captions of the same captioner (a VLM's
+//! fallback to the describer is labelled the describer's); entries embedded by another
+//! embedder are re-embedded for the comparison (once, cached). The store is
 //! `serp_memory`'s crash-safe append-only file, locked so that one daemon owns it; appends
 //! (with their fsync) run on a thread of their own, never on the control thread.
 //!
@@ -17,14 +20,14 @@
 //! failure, and `serpd memory import` embeds the captions of a field dump's episodes with
 //! [`ParamMemory::captioned`]; both write with [`ParamMemory::add`].
 
-use crate::config::{AseConfig, CaptionsKind};
+use crate::config::{AseConfig, CaptionsKind, EmbedderKind};
 use nalgebra::Vector2;
 use serp_advisor::{MapView, VlmCaptionSettings, VlmCaptioner};
 use serp_core::ase::Tunables;
 use serp_core::footprint::Footprint;
 use serp_core::kinematics::Pose;
 use serp_core::sensitivity::LossWeights;
-use serp_embed::HashEmbedder;
+use serp_embed::{HashEmbedder, TextEmbedder};
 use serp_llm::OpenAiClient;
 use serp_memory::{
     Caption, CaptionEmbedding, Entry, Outcome, RecallConfig, ScanScene, SceneCaptioner,
@@ -68,6 +71,36 @@ pub fn captioner(ase: &AseConfig, footprint: &Footprint) -> Result<SharedCaption
     info!(captioner = %name, url = %openai.base_url, "scene captions from a VLM");
     let settings = VlmCaptionSettings::new(name, MapView::new(footprint.clone()));
     Ok(Arc::new(VlmCaptioner::new(client, settings, describer)))
+}
+
+/// An embedder shared by the control and ASE threads.
+pub type SharedEmbedder = Arc<dyn TextEmbedder>;
+
+/// The embedder `[ase] embedder` names; MiniLM is loaded from `[ase] minilm_dir` here.
+pub fn embedder(ase: &AseConfig) -> Result<SharedEmbedder, String> {
+    let embedder = match ase.embedder {
+        EmbedderKind::Hash => Arc::new(HashEmbedder::default()),
+        EmbedderKind::Minilm => minilm(ase.minilm_dir.as_deref())?,
+    };
+    info!(embedder = embedder.name(), "caption embeddings");
+    Ok(embedder)
+}
+
+#[cfg(feature = "minilm")]
+fn minilm(dir: Option<&Path>) -> Result<SharedEmbedder, String> {
+    let model = match dir {
+        Some(dir) => serp_embed::MiniLm::load(dir),
+        None => serp_embed::MiniLm::load_default(),
+    };
+    match model {
+        Ok(model) => Ok(Arc::new(model)),
+        Err(e) => Err(format!("ase.embedder: {e}")),
+    }
+}
+
+#[cfg(not(feature = "minilm"))]
+fn minilm(_: Option<&Path>) -> Result<SharedEmbedder, String> {
+    Err("ase.embedder: \"minilm\" needs serpd built with `--features minilm`".into())
 }
 
 /// Parameters recalled for a scene.
@@ -130,7 +163,7 @@ pub fn footprint_width(footprint: &Footprint) -> f64 {
 #[derive(Clone)]
 pub struct ParamMemory {
     store: Arc<Mutex<Store>>,
-    embedder: HashEmbedder,
+    embedder: SharedEmbedder,
     captioner: SharedCaptioner,
     recall: RecallConfig,
     robot_id: String,
@@ -138,7 +171,8 @@ pub struct ParamMemory {
 
 impl ParamMemory {
     /// Opens (or creates) the store at `path` for robot `robot_id`, captioning with the
-    /// [`SceneDescriber`]; a torn last record of an earlier crash is skipped and reported.
+    /// [`SceneDescriber`], embedding with the [`HashEmbedder`] and recalling at the default
+    /// [`RecallConfig`]; a torn last record of an earlier crash is skipped and reported.
     pub fn open(path: &Path, robot_id: &str) -> Result<Self, String> {
         let store = Store::open(path).map_err(|e| e.to_string())?;
         for d in store.damage() {
@@ -147,11 +181,29 @@ impl ParamMemory {
         info!(file = %path.display(), entries = store.entries().len(), "parameter memory");
         Ok(ParamMemory {
             store: Arc::new(Mutex::new(store)),
-            embedder: HashEmbedder::default(),
+            embedder: Arc::new(HashEmbedder::default()),
             captioner: Arc::new(SceneDescriber::default()),
             recall: RecallConfig::default(),
             robot_id: robot_id.to_owned(),
         })
+    }
+
+    /// The store at `path` for robot `robot_id` as `ase` configures it: its captioner
+    /// (a VLM draws `footprint`), its embedder, its recall threshold.
+    pub fn configured(
+        path: &Path,
+        robot_id: &str,
+        ase: &AseConfig,
+        footprint: &Footprint,
+    ) -> Result<Self, String> {
+        let recall = RecallConfig {
+            min_similarity: ase.recall_similarity,
+            ..RecallConfig::default()
+        };
+        let memory = ParamMemory::open(path, robot_id)?
+            .with_captioner(captioner(ase, footprint)?)
+            .with_embedder(embedder(ase)?);
+        Ok(ParamMemory { recall, ..memory })
     }
 
     /// This memory captioning with `captioner`.
@@ -159,10 +211,16 @@ impl ParamMemory {
         ParamMemory { captioner, ..self }
     }
 
-    /// Whether a caption may take seconds ([`SceneCaptioner::blocks`]): never on the
-    /// control thread then.
-    pub fn captions_block(&self) -> bool {
-        self.captioner.blocks()
+    /// This memory embedding with `embedder`.
+    pub fn with_embedder(self, embedder: SharedEmbedder) -> Self {
+        ParamMemory { embedder, ..self }
+    }
+
+    /// Whether captioning or embedding a scene may take milliseconds or more
+    /// ([`SceneCaptioner::blocks`], [`TextEmbedder::blocks`]): never on the control thread
+    /// then.
+    pub fn scenes_block(&self) -> bool {
+        self.captioner.blocks() || self.embedder.blocks()
     }
 
     /// The scene seen from `pose`: `world` are the perceived points (world frame),
@@ -193,7 +251,7 @@ impl ParamMemory {
     /// The scene at `pose` that `caption` describes (embedded here).
     pub fn captioned(&self, pose: Pose, caption: Caption) -> Result<Scene, String> {
         let embedding =
-            CaptionEmbedding::of(&caption, &self.embedder).map_err(|e| e.to_string())?;
+            CaptionEmbedding::of(&caption, &*self.embedder).map_err(|e| e.to_string())?;
         Ok(Scene {
             pose,
             caption: caption.text,
@@ -204,7 +262,7 @@ impl ParamMemory {
     /// What was verified in the most similar remembered scene, if similar enough.
     pub fn recall(&self, scene: &Scene) -> Option<Recalled> {
         let store = crate::state::lock(&self.store);
-        let r = store.initial_params(&scene.embedding, Some(&self.embedder), &self.recall)?;
+        let r = store.initial_params(&scene.embedding, Some(&*self.embedder), &self.recall)?;
         Some(Recalled {
             params: r.params,
             weights: r.loss_weights,

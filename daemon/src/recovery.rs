@@ -548,11 +548,7 @@ impl Recovery {
         let fresh = episode.ase.as_ref().is_some_and(|a| a.history().is_empty());
         let mut scan = None;
         if episode.scene.is_none() && fresh {
-            if self
-                .memory
-                .as_ref()
-                .is_some_and(ParamMemory::captions_block)
-            {
+            if self.memory.as_ref().is_some_and(ParamMemory::scenes_block) {
                 scan = self.scan(&episode, sample);
             } else if let Some(verdict) = self.recall(shared, &mut episode, sample) {
                 self.episode = Some(episode);
@@ -1073,6 +1069,55 @@ mod tests {
             (entry.caption.as_str(), entry.embedding.captioner.as_str()),
             (caption, "vlm:vlm-test")
         );
+    }
+
+    /// all-MiniLM-L6-v2 as `[ase] embedder = "minilm"` loads it.
+    #[cfg(feature = "minilm")]
+    fn minilm() -> crate::param_memory::SharedEmbedder {
+        let ase = AseConfig {
+            embedder: crate::config::EmbedderKind::Minilm,
+            ..AseConfig::default()
+        };
+        crate::param_memory::embedder(&ase)
+            .unwrap_or_else(|e| panic!("{e} (scripts/fetch-minilm fetches the model)"))
+    }
+
+    #[cfg(feature = "minilm")]
+    #[test]
+    fn with_minilm_a_scene_is_embedded_off_the_control_thread_and_recalled_after_a_restart() {
+        let (dir, shared, _rx) = at_p0();
+        let path = dir.path().join("params.mem");
+        let p0 = PlannerParams::default();
+        let mut mpc = solved_mpc(p0);
+        let memory = reopen(&path).with_embedder(minilm());
+        assert!(
+            memory.scenes_block(),
+            "≈ 16 ms an embedding: not on the control thread"
+        );
+        let mut recovery = Recovery::new(&mpc, offline(Some(memory))).unwrap();
+        recovery.restart(&shared, &p0);
+        stall(&mut recovery, &shared, &mut mpc, 0.0);
+        assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
+        let episode = shared.ase.episodes().pop().unwrap();
+        assert_eq!(episode.epochs.len(), 1, "nothing remembered: the epoch ran");
+        let caption = episode.scene.expect("captioned on the ASE thread");
+        recovery.arrived(&shared);
+        let verified = Tunables::of(&shared.params.get());
+        drop(recovery);
+
+        let memory = reopen(&path).with_embedder(minilm());
+        shared.params.update(|p| restore(p, &p0)).unwrap();
+        let mut recovery = Recovery::new(&mpc, offline(Some(memory))).unwrap();
+        recovery.restart(&shared, &p0);
+        stall(&mut recovery, &shared, &mut mpc, 100.0);
+        assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
+        assert_recalled(&shared, verified);
+        drop(recovery);
+        let store = serp_memory::Store::read(&path).unwrap();
+        let entry = &store.entries[0];
+        assert_eq!(entry.caption, caption);
+        assert!(entry.embedding.embedder.starts_with("all-MiniLM-L6-v2"));
+        assert_eq!(entry.embedding.dim, 384);
     }
 
     /// After the first stall of a drive with the default parameters and its epoch.

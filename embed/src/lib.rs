@@ -45,6 +45,12 @@ pub trait TextEmbedder: Send + Sync {
     fn embed_batch(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, EmbedError> {
         texts.iter().map(|text| self.embed(text)).collect()
     }
+
+    /// Whether one [`embed`](TextEmbedder::embed) takes long enough (milliseconds or more)
+    /// that a real-time thread must not wait for it. The default: no.
+    fn blocks(&self) -> bool {
+        false
+    }
 }
 
 /// Cosine similarity of two vectors, in [-1, 1].

@@ -149,6 +149,12 @@ impl TextEmbedder for MiniLm {
         self.dim
     }
 
+    /// ≈ 16 ms a sentence on a laptop-class CPU core (`examples/minilm_speed.rs`): most of
+    /// a 50 Hz control tick.
+    fn blocks(&self) -> bool {
+        true
+    }
+
     fn embed(&self, text: &str) -> Result<Vec<f32>, EmbedError> {
         self.embed_batch(&[text])?
             .pop()
