@@ -178,7 +178,7 @@ pub const TABLE: [ParamSpec; 26] = [
     spec(P::LearningRate, "ASE_LR", "lr", "1", (1.0e-3, 1.0, 0.4), false, Live,
         "AD line search: first trial step, as ln of the factor the steepest value moves by"),
     spec(P::IlEvery, "ASE_IL_EVERY", "il_every", "epochs", (1.0, 100.0, 5.0), true, Live,
-        "epochs k that are positive multiples of this are IL epochs, the others AD"),
+        "IL at the positive multiples of this (X), and when AD stalls (X not empty); else AD"),
     spec(P::StepMax, "ASE_STEP_MAX", "step_max", "1", (1.05, 10.0, 2.0), false, Live,
         "largest factor by which one epoch may change a tuned value or loss weight"),
     spec(P::PassDist, "ASE_PASS_DIST", "pass_dist", "m", (0.5, 100.0, 3.0), false, Live,

@@ -141,9 +141,12 @@ fn self_evolve(settings: AseSettings) -> (Vec<EpochRecord>, Option<Tunables>) {
     print_table(&history);
     assert!(history.iter().all(|r| r.status_text().len() <= 50));
     for r in &history {
+        // IL at k ∈ X, and at once when AD stalls (only where X is not empty).
+        let stalled = r.reason.contains("AD stalled");
+        assert!(!stalled || settings.schedules_il(), "epoch {}", r.k);
         assert_eq!(
             r.kind == EpochKind::Il,
-            settings.is_il(r.k),
+            settings.is_il(r.k) || stalled,
             "epoch {}",
             r.k
         );

@@ -14,6 +14,14 @@
 //! step. After `Y = epochs` failed epochs the loop is exhausted and global replanning takes
 //! over.
 //!
+//! **When AD stalls** the advisor is asked at once rather than at the next `k ∈ X` — the
+//! paper's IL as a "global reset to a distant point" when the gradient gets stuck. AD has
+//! stalled when its line search finds no descent on the failing tick (the AD step would
+//! retry the same P), or when its last [`AD_STALL_RETRIES`] retries together got less than
+//! [`AD_PROGRESS_MIN`] nearer the goal than the failure before them (the robot keeps failing
+//! at the same place: the tick's loss is descending but the closed loop is not improving).
+//! This applies only where X is not empty (`il_every < epochs`): AD-only stays AD-only.
+//!
 //! **Verified** means: the caller retried the task with the epoch's P and its
 //! [`FailureDetector`](super::FailureDetector) reported nothing until the local goal was
 //! reached (no collision, no clearance below `clear_min`, no stall, within `goal_time`, and
@@ -82,7 +90,8 @@ pub struct AseSettings {
     /// AD's first trial step: ln of the factor by which the value with the steepest
     /// log-gradient moves (module doc, "Step scaling").
     pub lr: f64,
-    /// IL at the positive multiples of this (X); AD at the other epochs.
+    /// IL at the positive multiples of this (X) and when AD stalls (module doc); AD at the
+    /// other epochs.
     pub il_every: usize,
     /// Largest factor one epoch may change a tuned value or loss weight by.
     pub step_max: f64,
@@ -117,7 +126,19 @@ impl AseSettings {
     pub fn is_il(&self, k: usize) -> bool {
         k > 0 && k.is_multiple_of(self.il_every)
     }
+
+    /// Whether any epoch before Y is an IL epoch (X is not empty).
+    pub fn schedules_il(&self) -> bool {
+        self.il_every < self.epochs
+    }
 }
+
+/// AD retries that must fail without progress before AD counts as stalled (module doc).
+pub const AD_STALL_RETRIES: usize = 2;
+
+/// Least net approach to the goal [m] over [`AD_STALL_RETRIES`] failed AD retries for AD
+/// not to count as stalled: less, and the robot is failing at the same obstacle.
+pub const AD_PROGRESS_MIN: f64 = 0.25;
 
 /// How an epoch computed its P.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -436,6 +457,8 @@ pub struct Ase {
     params: Tunables,
     weights: LossWeights,
     history: Vec<EpochRecord>,
+    /// Goal distance [m] of the failure that started each epoch (`None`: no goal).
+    failed_at: Vec<Option<f64>>,
     phase: Phase,
 }
 
@@ -458,6 +481,7 @@ impl Ase {
             params: p0,
             weights,
             history: Vec::with_capacity(settings.epochs),
+            failed_at: Vec::with_capacity(settings.epochs),
             phase: Phase::Failed,
         })
     }
@@ -506,11 +530,14 @@ impl Ase {
         }
         check_evaluation(&input.evaluation.at)?;
         let k = self.history.len();
-        let (kind, params, weights, reason) = if self.settings.is_il(k) {
-            self.il_step(k, input, advisor)
+        let scheduled = self.settings.is_il(k);
+        let stalled = (!scheduled).then(|| self.ad_stalled(input)).flatten();
+        let (kind, params, weights, reason) = if scheduled || stalled.is_some() {
+            self.il_step(k, input, advisor, stalled)
         } else {
             self.ad(&input.evaluation, None)
         };
+        self.failed_at.push(input.failure.context.goal_distance);
         self.history.push(EpochRecord {
             k,
             kind,
@@ -581,13 +608,32 @@ impl Ase {
         (EpochKind::Ad, d.params, self.weights, reason)
     }
 
+    /// Why AD has stalled before this epoch, if it has (module doc, "When AD stalls").
+    fn ad_stalled(&self, input: &EpochInput) -> Option<&'static str> {
+        if !self.settings.schedules_il() {
+            return None;
+        }
+        if input.evaluation.descent.step == 0.0 {
+            return Some("no descent on the failing tick");
+        }
+        let n = self.history.len();
+        let recent = self.history.get(n.checked_sub(AD_STALL_RETRIES)?..)?;
+        if recent.iter().any(|r| r.kind != EpochKind::Ad) {
+            return None;
+        }
+        let before = self.failed_at[n - AD_STALL_RETRIES]?;
+        let now = input.failure.context.goal_distance?;
+        (before - now < AD_PROGRESS_MIN).then_some("its retries keep failing at the same place")
+    }
+
     /// IL: the advisor's advice, validated; an AD step if the advisor fails or its advice is
-    /// refused.
+    /// refused. `stalled`: why AD stalled, when that is why IL runs now.
     fn il_step(
         &self,
         k: usize,
         input: &EpochInput,
         advisor: &dyn Advisor,
+        stalled: Option<&str>,
     ) -> (EpochKind, Tunables, LossWeights, String) {
         let ctx = AdvisorContext {
             epoch: k,
@@ -605,7 +651,11 @@ impl Ase {
             .and_then(|a| validate_advice(&a, &ctx).map_err(|e| e.to_string()));
         match advice {
             Ok(v) => {
-                let reason = v.describe();
+                // Appended: the advisor reads the start of earlier reasons (its rule names).
+                let reason = match stalled {
+                    Some(why) => format!("{} [asked at once: AD stalled, {why}]", v.describe()),
+                    None => v.describe(),
+                };
                 (EpochKind::Il, v.advice.params, v.advice.weights, reason)
             }
             Err(e) => self.ad(&input.evaluation, Some(e)),
@@ -855,6 +905,74 @@ mod tests {
             evaluation: convex_eval(&ase),
         };
         assert_eq!(ase.next(&input, &advisor), Err(AseError::Finished));
+    }
+
+    /// The epochs started from `p0` by failures `goal` m from the goal (one each), on the
+    /// convex loss, with an advisor that always answers.
+    fn epochs_failing_at(settings: AseSettings, p0: Tunables, goal: &[f64]) -> Vec<EpochRecord> {
+        let advice = Advice {
+            params: neupan(),
+            weights: LossWeights::default(),
+            reason: "fixed".into(),
+        };
+        let advisor = fixed(Ok(advice));
+        let mut ase = Ase::new(p0, LossWeights::default(), settings).unwrap();
+        for &d in goal {
+            let mut f = failure(FailureKind::Stationary);
+            f.context.goal_distance = Some(d);
+            let input = EpochInput {
+                failure: &f,
+                evaluation: convex_eval(&ase),
+            };
+            ase.next(&input, &advisor).unwrap();
+            ase.record(Outcome::Failed(f.kind)).unwrap();
+        }
+        ase.history
+    }
+
+    fn kinds(history: &[EpochRecord]) -> Vec<EpochKind> {
+        history.iter().map(|r| r.kind).collect()
+    }
+
+    #[test]
+    fn il_runs_at_once_when_ad_stalls_unless_x_is_empty() {
+        use EpochKind::{Ad, Il};
+        let ilad = settings(20, 5);
+        // Retries failing 0.1 m nearer each time: after two of them AD has stalled (k = 2,
+        // 8); k = 5 is in X; right after an IL epoch AD gets two retries again.
+        let same_place = [5.0, 5.0, 4.9, 4.9, 4.8, 4.8, 4.7, 4.7, 4.6];
+        let h = epochs_failing_at(ilad, neupan(), &same_place);
+        assert_eq!(kinds(&h), [Ad, Ad, Il, Ad, Ad, Il, Ad, Ad, Il]);
+        let stalled = "[asked at once: AD stalled, its retries keep failing at the same place]";
+        assert!(h[2].reason.starts_with("fixed"), "{}", h[2].reason);
+        assert!(h[2].reason.ends_with(stalled), "{}", h[2].reason);
+        assert!(h[8].reason.ends_with(stalled), "{}", h[8].reason);
+        assert!(!h[5].reason.contains("AD stalled"), "{}", h[5].reason);
+        // 0.3 m nearer over two retries is progress.
+        let nearer = [5.0, 4.85, 4.7, 4.55, 4.4];
+        assert_eq!(kinds(&epochs_failing_at(ilad, neupan(), &nearer)), [Ad; 5]);
+        // At the loss's minimum AD has no descent: IL at once, even at k = 0.
+        let minimum = Tunables {
+            q_s: 2.0,
+            p_v: 3.0,
+            eta: 4.0,
+            ..neupan()
+        };
+        let h = epochs_failing_at(ilad, minimum, &[5.0]);
+        assert_eq!(kinds(&h), [Il]);
+        assert!(
+            h[0].reason.contains("AD stalled, no descent"),
+            "{}",
+            h[0].reason
+        );
+        // AD-only (X empty) never asks.
+        let ad_only = settings(20, 100);
+        assert!(!ad_only.schedules_il());
+        assert_eq!(
+            kinds(&epochs_failing_at(ad_only, neupan(), &same_place)),
+            [Ad; 9]
+        );
+        assert_eq!(kinds(&epochs_failing_at(ad_only, minimum, &[5.0])), [Ad]);
     }
 
     #[test]
