@@ -1,0 +1,33 @@
+//! serp-gcot: the global replanner of serp.
+//!
+//! When local self-evolution (ASE) cannot make a task feasible, the daemon asks this crate
+//! for a new task plan. The plan is reasoned over a scene graph 𝒢 — root → floors →
+//! rooms → objects, with passages between rooms — of which GCOT (graph chain-of-thought,
+//! Section IV-B of the SERP paper) distils a small task-specific subgraph 𝒢̂, and which
+//! the SayPlan baseline expands and contracts.
+//!
+//! This crate currently provides the scene graph itself:
+//!
+//! - [`graph`]: the model ([`SceneGraph`], [`Node`], [`Edge`]), its queries and the
+//!   mutations failure feedback needs (block a passage, remove or move an object);
+//! - [`route`]: shortest room-to-room routes through open, wide-enough passages;
+//! - [`load`]: the hierarchical JSON format (read and write) and the HOV-SG export
+//!   directory layout;
+//! - [`error`]: errors that say what was wrong and in which file and field.
+//!
+//! Still to come, on top of this model: node and task embeddings for retrieval, the
+//! language-model client and its offline reasoner, the GCOT algorithm, the SayPlan
+//! baseline with token accounting, and the HTTP service the daemon calls.
+
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod graph;
+pub mod load;
+pub mod route;
+
+pub use error::{FileErrorKind, GraphError, GraphFileError};
+pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
+pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
+pub use load::json::{load_json, parse_json, save_json, to_json};
+pub use route::Route;
