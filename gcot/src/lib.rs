@@ -22,11 +22,13 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod features;
 pub mod graph;
 pub mod load;
 pub mod route;
 
 pub use error::{FileErrorKind, GraphError, GraphFileError};
+pub use features::feature_text;
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
