@@ -21,12 +21,14 @@
 
 #![warn(missing_docs)]
 
+pub mod decompose;
 pub mod error;
 pub mod features;
 pub mod graph;
 pub mod load;
 pub mod route;
 
+pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, search_intent};
 pub use error::{FileErrorKind, GraphError, GraphFileError};
 pub use features::feature_text;
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
