@@ -26,6 +26,7 @@ pub mod error;
 pub mod features;
 pub mod graph;
 pub mod load;
+pub mod retrieve;
 pub mod route;
 
 pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, search_intent};
@@ -34,4 +35,5 @@ pub use features::feature_text;
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
+pub use retrieve::{Hit, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError};
 pub use route::Route;
