@@ -7,7 +7,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serp_embed::{EmbedError, HashEmbedder, TextEmbedder};
 use serp_gcot::{
-    NodeKind, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError, SceneGraph, feature_text, load_json,
+    DEFAULT_TOUCH_TOLERANCE, NodeKind, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError,
+    SceneGraph, feature_text, load_hovsg, load_json,
 };
 
 fn home() -> SceneGraph {
@@ -255,6 +256,30 @@ fn another_embedder_or_an_empty_query_is_refused() {
         index.retrieve(&e, " ,. ", 3, &ROOMS_AND_OBJECTS),
         Err(RetrieveError::Embed(EmbedError::EmptyText))
     ));
+}
+
+#[test]
+fn every_fixture_is_indexed_and_stored_node_embeddings_are_not_used() {
+    let e = HashEmbedder::default();
+    let office = load_json(&common::fixture("office.json")).unwrap();
+    let hovsg = load_hovsg(&common::fixture("hovsg-mini"), DEFAULT_TOUCH_TOLERANCE).unwrap();
+    // The export's nodes carry their own (4-d) vectors; the index embeds the texts instead.
+    assert_eq!(hovsg.embedding_dim(), Some(4));
+    for g in [office, hovsg] {
+        let index = RetrievalIndex::build(&g, &e).unwrap();
+        assert_eq!(index.len(), g.rooms().count() + g.objects().count());
+        for node in g.rooms().chain(g.objects()) {
+            let hit = index
+                .retrieve(
+                    &e,
+                    &feature_text(&g, &node.id).unwrap(),
+                    1,
+                    &ROOMS_AND_OBJECTS,
+                )
+                .unwrap();
+            assert!(hit[0].similarity > 0.999, "{}: {hit:?}", node.id);
+        }
+    }
 }
 
 /// Meaning, not wording: only a language model relates "sleep" to a bed. Needs the model
