@@ -6,18 +6,22 @@
 //! Section IV-B of the SERP paper) distils a small task-specific subgraph 𝒢̂, and which
 //! the SayPlan baseline expands and contracts.
 //!
-//! This crate currently provides the scene graph itself:
+//! This crate currently provides the scene graph and the first GCOT steps:
 //!
 //! - [`graph`]: the model ([`SceneGraph`], [`Node`], [`Edge`]), its queries and the
 //!   mutations failure feedback needs (block a passage, remove or move an object);
 //! - [`route`]: shortest room-to-room routes through open, wide-enough passages;
 //! - [`load`]: the hierarchical JSON format (read and write) and the HOV-SG export
 //!   directory layout;
-//! - [`error`]: errors that say what was wrong and in which file and field.
+//! - [`error`]: errors that say what was wrong and in which file and field;
+//! - [`decompose`]: the offline reasoner's split of an instruction into sub-tasks, and what
+//!   each needs from the graph;
+//! - [`features`]: Element_Feature, one line of semantic attributes per node;
+//! - [`retrieve`]: Retrieve_Element, top-k similarity over those lines with any
+//!   [`serp_embed::TextEmbedder`] (MiniLM with the `minilm` feature).
 //!
-//! Still to come, on top of this model: node and task embeddings for retrieval, the
-//! language-model client and its offline reasoner, the GCOT algorithm, the SayPlan
-//! baseline with token accounting, and the HTTP service the daemon calls.
+//! Still to come: the language-model client, the rest of the offline reasoner, the GCOT
+//! loop, the SayPlan baseline, and the HTTP service the daemon calls.
 
 #![warn(missing_docs)]
 
