@@ -25,9 +25,11 @@ pub mod error;
 pub mod graph;
 pub mod load;
 pub mod route;
+pub mod view;
 
 pub use error::{FileErrorKind, GraphError, GraphFileError};
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
 pub use route::Route;
+pub use view::{GRAPH_FORMAT, GraphView};
