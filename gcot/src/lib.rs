@@ -25,6 +25,7 @@ pub mod error;
 pub mod graph;
 pub mod load;
 pub mod route;
+pub mod tokens;
 pub mod view;
 
 pub use error::{FileErrorKind, GraphError, GraphFileError};
@@ -32,4 +33,5 @@ pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
 pub use route::Route;
+pub use tokens::{Encoding, Rgtr, TokenCounter};
 pub use view::{GRAPH_FORMAT, GraphView};
