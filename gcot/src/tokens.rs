@@ -23,9 +23,9 @@
 //!
 //! Charging the full graph once per plan, not once per call of the method, keeps the
 //! distillation cost that the paper holds against SayPlan: a method that makes more calls
-//! to find a smaller graph pays for every one. RGTR is therefore negative when a method
-//! sends more graph text than the whole graph. Only graph text is counted, not
-//! instructions or replies, which are the same kind of cost for every method.
+//! to find a smaller graph pays for every one, and RGTR is negative for a plan that sent
+//! more graph text than the whole graph. Only graph text is counted, as the paper's
+//! metric is about graph information: instructions, task text and replies are not.
 //!
 //! Over several plans, [`Rgtr`] figures add up ([`Rgtr::merge`]), which weighs each plan
 //! by its full-graph tokens; the mean of per-plan [`Rgtr::ratio`]s weighs plans equally.
@@ -49,7 +49,8 @@ pub enum Encoding {
 
 impl Encoding {
     /// The encoding of a model [`known_for_model`](Self::known_for_model) does not know:
-    /// `cl100k_base`, the older and more widely mirrored of the two.
+    /// `cl100k_base`, GPT-4's. For another vendor's model either would only approximate
+    /// its own tokeniser; fixing one keeps every count of such a model comparable.
     pub const FALLBACK: Encoding = Encoding::Cl100kBase;
 
     /// The encoding of model `model`, or [`FALLBACK`](Self::FALLBACK) for a model whose
