@@ -32,6 +32,8 @@ pub mod graph;
 pub mod load;
 pub mod retrieve;
 pub mod route;
+pub mod tokens;
+pub mod view;
 
 pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, search_intent};
 pub use error::{FileErrorKind, GraphError, GraphFileError};
@@ -41,3 +43,5 @@ pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
 pub use retrieve::{Hit, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError};
 pub use route::Route;
+pub use tokens::{Encoding, Rgtr, TokenCounter};
+pub use view::{GRAPH_FORMAT, GraphView};
