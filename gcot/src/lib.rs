@@ -18,7 +18,10 @@
 //!   each needs from the graph;
 //! - [`features`]: Element_Feature, one line of semantic attributes per node;
 //! - [`retrieve`]: Retrieve_Element, top-k similarity over those lines with any
-//!   [`serp_embed::TextEmbedder`] (MiniLM with the `minilm` feature).
+//!   [`serp_embed::TextEmbedder`] (MiniLM with the `minilm` feature);
+//! - [`view`]: the one prompt text of the graph or any part of it (full, collapsed,
+//!   distilled, SayPlan's expanded rooms), so every method is charged alike;
+//! - [`tokens`]: tiktoken counts of that text and the reduction of graph tokens (RGTR).
 //!
 //! Still to come: the language-model client, the rest of the offline reasoner, the GCOT
 //! loop, the SayPlan baseline, and the HTTP service the daemon calls.
