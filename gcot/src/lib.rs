@@ -14,7 +14,7 @@
 //! - [`load`]: the hierarchical JSON format (read and write) and the HOV-SG export
 //!   directory layout;
 //! - [`error`]: errors that say what was wrong and in which file and field;
-//! - [`decompose`]: the offline reasoner's split of an instruction into sub-tasks, and what
+//! - [`decompose`](mod@decompose): the offline reasoner's split of an instruction into sub-tasks, and what
 //!   each needs from the graph;
 //! - [`features`]: Element_Feature, one line of semantic attributes per node;
 //! - [`retrieve`]: Retrieve_Element, top-k similarity over those lines with any
