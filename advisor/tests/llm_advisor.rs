@@ -284,7 +284,13 @@ fn ase_asks_the_model_at_il_epochs_only() {
         failure: &situation.failure,
         evaluation: Evaluation {
             at: situation.context().evaluation,
-            descent: Descent::kept(common::params(), situation.context().evaluation.loss),
+            // An AD step that lowers the tick's loss (with none, AD has stalled and IL
+            // would run at once).
+            descent: Descent {
+                step: 0.4,
+                trials: 1,
+                ..Descent::kept(common::params(), situation.context().evaluation.loss)
+            },
         },
     };
     let kinds: Vec<EpochKind> = (0..3)
