@@ -300,7 +300,12 @@ mod tests {
             r.feedback[0],
             Feedback::ObjectMissing { id: "cup_1".into() }
         );
-        assert_eq!(r.feedback[2], Feedback::StuckAt { position: [1.0, 2.0, 0.0] });
+        assert_eq!(
+            r.feedback[2],
+            Feedback::StuckAt {
+                position: [1.0, 2.0, 0.0]
+            }
+        );
     }
 
     #[test]

@@ -29,24 +29,39 @@
 #![warn(missing_docs)]
 
 pub mod decompose;
+pub mod engine;
 pub mod error;
 pub mod features;
+pub mod gcot;
 pub mod graph;
 pub mod load;
+pub mod offline;
+pub mod plan;
+pub mod planner;
 pub mod reason;
 pub mod retrieve;
 pub mod route;
+pub mod sayplan;
 pub mod tokens;
 pub mod view;
 
 pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, search_intent};
+pub use engine::{Engine, EngineSettings};
 pub use error::{FileErrorKind, GraphError, GraphFileError};
 pub use features::feature_text;
+pub use gcot::{DEFAULT_TOP_K, Gcot};
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
-pub use reason::{Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner, SelectQuestion};
+pub use offline::OfflineReasoner;
+pub use plan::{Infeasible, Visits, assemble, plan_text, room_at};
+pub use planner::{Account, Limits, PlanFailure, Planned, Scene};
+pub use reason::{
+    Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner,
+    SelectQuestion,
+};
 pub use retrieve::{Hit, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError};
 pub use route::Route;
+pub use sayplan::{MAX_REPLANS, SayPlan};
 pub use tokens::{Encoding, Rgtr, TokenCounter};
 pub use view::{GRAPH_FORMAT, GraphView};

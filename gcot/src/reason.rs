@@ -85,6 +85,8 @@ pub struct ExploreQuestion<'a> {
     pub graph: &'a SceneGraph,
     /// The current view: the collapsed graph with some rooms expanded.
     pub view: &'a GraphView,
+    /// The room the robot starts the task in, if known.
+    pub start_room: Option<&'a str>,
     /// Rooms expanded so far and what they held or lacked, oldest first (SayPlan's
     /// memory), plus verification feedback.
     pub memory: &'a [String],

@@ -194,14 +194,29 @@ impl RetrievalIndex {
             return Ok(Vec::new());
         }
         let q = embedder.embed(query)?;
-        if q.len() != self.dim {
+        self.retrieve_embedded(&q, k, kinds)
+    }
+
+    /// [`retrieve`](Self::retrieve) for a query already embedded with the index's
+    /// embedder (several sub-tasks embedded in one batch, or one query asked again with
+    /// a larger `k`).
+    ///
+    /// Errors: [`RetrieveError::BadVectors`] when `query` is not of the index's length.
+    pub fn retrieve_embedded(
+        &self,
+        query: &[f32],
+        k: usize,
+        kinds: &[NodeKind],
+    ) -> Result<Vec<Hit>, RetrieveError> {
+        if query.len() != self.dim {
             return Err(self.bad_vectors());
         }
+        let q = query;
         let mut scored: Vec<(f32, &Entry)> = self
             .entries
             .iter()
             .filter(|e| kinds.contains(&e.kind))
-            .map(|e| (cosine(&q, &e.vector), e))
+            .map(|e| (cosine(q, &e.vector), e))
             .collect();
         // Stable sort: equal similarities keep the graph order.
         scored.sort_by(|a, b| b.0.total_cmp(&a.0));

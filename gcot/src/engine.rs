@@ -1,0 +1,325 @@
+//! The replanning engine behind the service: the long-term scene graph, its retrieval
+//! index, the reasoner, and one request at a time through them.
+//!
+//! A request first folds its feedback into the long-term graph — all of it or none: a
+//! request naming an unknown node changes nothing — re-embeds only the nodes whose
+//! feature text changed, then plans with GCOT or SayPlan from the room of the robot's
+//! pose. Sessions remember what their earlier requests learnt (the feedback lines), so a
+//! replan starts with that context. Requests are serialised on the graph's lock: each
+//! plans against one consistent graph.
+
+use std::collections::{BTreeSet, VecDeque};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::Instant;
+
+use serp_embed::TextEmbedder;
+use serp_gcot_api::{
+    ApiError, ErrorCode, Feedback, Health, Method, PlanRequest, PlanResponse, Point, TokenFigures,
+};
+
+use crate::gcot::{DEFAULT_TOP_K, Gcot};
+use crate::graph::{EdgeState, SceneGraph};
+use crate::plan::{distance, plan_text, room_at};
+use crate::planner::{Limits, PlanFailure, Planned, Scene};
+use crate::reason::Reasoner;
+use crate::retrieve::{RetrievalIndex, RetrieveError};
+use crate::sayplan::SayPlan;
+use crate::tokens::TokenCounter;
+use crate::view::GraphView;
+
+/// Most sessions remembered; the oldest is forgotten first.
+pub const MAX_SESSIONS: usize = 64;
+/// Most context lines a session keeps (the newest).
+pub const MAX_SESSION_NOTES: usize = 16;
+
+/// How the engine plans.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EngineSettings {
+    /// Iterations, time and robot width of each request.
+    pub limits: Limits,
+    /// GCOT's candidates per sub-task on the first attempt.
+    pub top_k: usize,
+    /// A `stuck_at` report blocks the nearest passage within this many metres.
+    pub stuck_radius: f64,
+}
+
+impl Default for EngineSettings {
+    /// [`Limits::default`], [`DEFAULT_TOP_K`], 1.5 m.
+    fn default() -> Self {
+        Self {
+            limits: Limits::default(),
+            top_k: DEFAULT_TOP_K,
+            stuck_radius: 1.5,
+        }
+    }
+}
+
+/// The long-term graph and what is derived from it.
+struct State {
+    graph: SceneGraph,
+    index: RetrievalIndex,
+    full_tokens: usize,
+    /// Objects removed by feedback, so a repeated report is not an error.
+    removed: BTreeSet<String>,
+    sessions: VecDeque<(String, Vec<String>)>,
+}
+
+/// The engine (module docs).
+pub struct Engine {
+    state: Mutex<State>,
+    embedder: Arc<dyn TextEmbedder>,
+    reasoner: Arc<dyn Reasoner>,
+    counter: TokenCounter,
+    settings: EngineSettings,
+}
+
+impl Engine {
+    /// An engine over `graph`, embedding its node features with `embedder` now.
+    pub fn new(
+        graph: SceneGraph,
+        embedder: Arc<dyn TextEmbedder>,
+        reasoner: Arc<dyn Reasoner>,
+        counter: TokenCounter,
+        settings: EngineSettings,
+    ) -> Result<Self, RetrieveError> {
+        let index = RetrievalIndex::build(&graph, embedder.as_ref())?;
+        let full_tokens = counter.view_tokens(&graph, &GraphView::full(&graph));
+        Ok(Self {
+            state: Mutex::new(State {
+                graph,
+                index,
+                full_tokens,
+                removed: BTreeSet::new(),
+                sessions: VecDeque::new(),
+            }),
+            embedder,
+            reasoner,
+            counter,
+            settings,
+        })
+    }
+
+    /// A copy of the long-term graph as it is now.
+    pub fn graph(&self) -> SceneGraph {
+        self.lock().graph.clone()
+    }
+
+    /// What `GET /healthz` reports.
+    pub fn health(&self) -> Health {
+        let state = self.lock();
+        Health {
+            status: "ok".to_owned(),
+            scene: state.graph.scene().to_owned(),
+            nodes: (state.graph.rooms().count() + state.graph.objects().count()) as u64,
+            embedder: self.embedder.name().to_owned(),
+            reasoner: self.reasoner.name(),
+        }
+    }
+
+    /// Applies the request's feedback and plans its task.
+    pub fn plan(&self, request: PlanRequest) -> Result<PlanResponse, ApiError> {
+        let started = Instant::now();
+        if request.task.trim().is_empty() {
+            return Err(ApiError::new(ErrorCode::BadRequest, "task: empty"));
+        }
+        let mut state = self.lock();
+        let updates = self.apply_feedback(&mut state, &request.feedback)?;
+        let notes = remember(&mut state.sessions, request.session.as_deref(), &updates);
+        let start = request
+            .pose
+            .and_then(|p| room_at(&state.graph, p.position))
+            .or_else(|| state.graph.rooms().next().map(|r| r.id.clone()))
+            .ok_or_else(|| ApiError::new(ErrorCode::NotPlannable, "the graph has no room"))?;
+        let scene = Scene {
+            graph: &state.graph,
+            index: &state.index,
+            embedder: self.embedder.as_ref(),
+            counter: &self.counter,
+            full_tokens: state.full_tokens,
+        };
+        let planned = self
+            .run(scene, request.method, &request.task, &start, &notes)
+            .map_err(failure)?;
+        Ok(self.response(&state.graph, request, planned, updates, started))
+    }
+
+    fn run(
+        &self,
+        scene: Scene<'_>,
+        method: Method,
+        task: &str,
+        start: &str,
+        notes: &[String],
+    ) -> Result<Planned, PlanFailure> {
+        let reasoner = self.reasoner.as_ref();
+        let limits = self.settings.limits;
+        match method {
+            Method::Gcot => Gcot {
+                scene,
+                reasoner,
+                limits,
+                top_k: self.settings.top_k,
+            }
+            .plan(task, start, notes),
+            Method::Sayplan => SayPlan {
+                scene,
+                reasoner,
+                limits,
+            }
+            .plan(task, start, notes),
+        }
+    }
+
+    /// Folds `feedback` into the graph, all or nothing; returns a line per change.
+    fn apply_feedback(
+        &self,
+        state: &mut State,
+        feedback: &[Feedback],
+    ) -> Result<Vec<String>, ApiError> {
+        if feedback.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut graph = state.graph.clone();
+        let mut removed = state.removed.clone();
+        let mut lines = Vec::new();
+        for (i, f) in feedback.iter().enumerate() {
+            let line = self.apply_one(&mut graph, &mut removed, f).map_err(|why| {
+                ApiError::new(ErrorCode::UnknownNode, format!("feedback[{i}]: {why}"))
+            })?;
+            lines.push(line);
+        }
+        state
+            .index
+            .refresh(&graph, self.embedder.as_ref())
+            .map_err(|e| ApiError::new(ErrorCode::Internal, format!("re-embedding: {e}")))?;
+        state.full_tokens = self.counter.view_tokens(&graph, &GraphView::full(&graph));
+        state.graph = graph;
+        state.removed = removed;
+        Ok(lines)
+    }
+
+    fn apply_one(
+        &self,
+        graph: &mut SceneGraph,
+        removed: &mut BTreeSet<String>,
+        feedback: &Feedback,
+    ) -> Result<String, String> {
+        match feedback {
+            Feedback::ObjectMissing { id } if removed.contains(id) => {
+                Ok(format!("{id} was already removed"))
+            }
+            Feedback::ObjectMissing { id } => {
+                let object = graph.remove_object(id).map_err(|e| e.to_string())?;
+                removed.insert(id.clone());
+                Ok(format!(
+                    "{id}[{}] is gone from where it was recorded: removed",
+                    object.tag
+                ))
+            }
+            Feedback::PassageBlocked { from, to } => {
+                graph
+                    .set_edge_state(from, to, EdgeState::Blocked)
+                    .map_err(|e| e.to_string())?;
+                Ok(format!("passage {from}~{to} is blocked"))
+            }
+            Feedback::StuckAt { position } => Ok(self.block_nearest(graph, *position)),
+        }
+    }
+
+    /// Blocks the open passage nearest `at` within the stuck radius, if any.
+    fn block_nearest(&self, graph: &mut SceneGraph, at: Point) -> String {
+        let nearest = graph
+            .edges()
+            .iter()
+            .filter(|e| e.state == EdgeState::Open)
+            .map(|e| (distance(e.position, at), e.from.clone(), e.to.clone()))
+            .filter(|(d, _, _)| *d <= self.settings.stuck_radius)
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let place = format!("({:.1}, {:.1}, {:.1})", at[0], at[1], at[2]);
+        match nearest {
+            Some((d, a, b)) if graph.set_edge_state(&a, &b, EdgeState::Blocked).is_ok() => {
+                format!("stuck at {place}, {d:.1} m from passage {a}~{b}: blocked")
+            }
+            _ => format!(
+                "stuck at {place}, no open passage within {:.1} m: graph unchanged",
+                self.settings.stuck_radius
+            ),
+        }
+    }
+
+    fn response(
+        &self,
+        graph: &SceneGraph,
+        request: PlanRequest,
+        planned: Planned,
+        updates: Vec<String>,
+        started: Instant,
+    ) -> PlanResponse {
+        let rgtr = planned.rgtr;
+        PlanResponse {
+            session: request.session,
+            method: request.method,
+            reasoner: self.reasoner.name(),
+            subtasks: planned.subtasks,
+            plan_text: plan_text(&planned.steps),
+            plan: planned.steps,
+            graph_ids: planned.view.ids().map(str::to_owned).collect(),
+            graph_text: planned.view.render(graph),
+            graph_updates: updates,
+            tokens: TokenFigures {
+                encoding: self.counter.encoding().name().to_owned(),
+                graph_tokens: rgtr.sent() as u64,
+                full_graph_tokens: rgtr.full() as u64,
+                calls: rgtr.calls() as u64,
+                rgtr: rgtr.ratio().unwrap_or(0.0),
+                prompt_tokens: planned.usage.prompt_tokens,
+                completion_tokens: planned.usage.completion_tokens,
+            },
+            iterations: planned.iterations,
+            latency_ms: started.elapsed().as_secs_f64() * 1e3,
+        }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        // A panic mid-request leaves the graph as the last complete request left it:
+        // feedback is applied to a copy and swapped in whole.
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// Adds `updates` to session `id`'s context and returns that context (just `updates`
+/// without a session).
+fn remember(
+    sessions: &mut VecDeque<(String, Vec<String>)>,
+    id: Option<&str>,
+    updates: &[String],
+) -> Vec<String> {
+    let Some(id) = id else {
+        return updates.to_vec();
+    };
+    let at = match sessions.iter().position(|(s, _)| s == id) {
+        Some(at) => at,
+        None => {
+            if sessions.len() == MAX_SESSIONS {
+                sessions.pop_front();
+            }
+            sessions.push_back((id.to_owned(), Vec::new()));
+            sessions.len() - 1
+        }
+    };
+    let notes = &mut sessions[at].1;
+    notes.extend(updates.iter().cloned());
+    let excess = notes.len().saturating_sub(MAX_SESSION_NOTES);
+    notes.drain(..excess);
+    notes.clone()
+}
+
+/// The API error of a planning failure.
+fn failure(f: PlanFailure) -> ApiError {
+    let code = match f {
+        PlanFailure::NotPlannable(_) => ErrorCode::NotPlannable,
+        PlanFailure::Model(_) => ErrorCode::ModelError,
+        PlanFailure::Timeout(_) => ErrorCode::Timeout,
+    };
+    ApiError::new(code, f.to_string())
+}

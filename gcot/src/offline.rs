@@ -1,0 +1,346 @@
+//! The offline reasoner: every planning question answered deterministically from the
+//! graph and the embeddings, with no language model.
+//!
+//! It is the service's default and the bench's reference, so that plans, token figures
+//! and success rates are reproducible on any machine. It reads a goal the way
+//! [`search_intent`] does — the object categories, rooms and affordances of the graph
+//! that the words name — and answers:
+//!
+//! - **decompose**: [`decompose`]'s split on sequence words;
+//! - **select**: the candidates whose category the goal names, else those affording what
+//!   it asks, kept to the rooms it names; a goal naming only rooms selects those rooms;
+//!   a goal naming nothing the graph knows takes the most similar candidate;
+//! - **plan**: per goal of the question, the matching node of the shown graph with the
+//!   shortest open route from where the robot is (a room, then the object in it), or
+//!   "not plannable" saying what is missing or blocked;
+//! - **explore** (SayPlan): contract an expanded room that serves no goal, else expand
+//!   the room most likely to serve the first goal not yet served — a room the goal
+//!   names, else the unexplored room whose category is most similar to the goal (cosine
+//!   of embeddings) — else done.
+//!
+//! Only what a question shows is used for its answer, except passages, which routes
+//! always see in full (routes are computed, not reasoned).
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, PoisonError};
+
+use serp_embed::{TextEmbedder, cosine};
+
+use crate::decompose::{SearchIntent, decompose, search_intent};
+use crate::graph::{Node, NodeKind, SceneGraph};
+use crate::reason::{
+    Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner,
+    SelectQuestion,
+};
+use crate::view::GraphView;
+
+/// The memory line SayPlan records when it expands `room` (the offline reasoner reads it
+/// back to know which rooms were explored).
+pub fn expanded_note(room: &str) -> String {
+    format!("expanded {room}")
+}
+
+/// The deterministic reasoner (module docs).
+pub struct OfflineReasoner {
+    embedder: Arc<dyn TextEmbedder>,
+    robot_width: Option<f64>,
+    /// Embeddings of room categories, by text: SayPlan asks about the same rooms often.
+    tag_vectors: Mutex<HashMap<String, Vec<f32>>>,
+}
+
+/// How well a node serves a goal; higher is better, `None` not at all.
+type Score = Option<u8>;
+
+/// The score of an object whose category the goal names: above any count of afforded
+/// actions.
+const TAG_MATCH: u8 = u8::MAX;
+
+impl OfflineReasoner {
+    /// A reasoner that ranks rooms with `embedder` and routes through passages at least
+    /// `robot_width` metres wide (`None`: any).
+    pub fn new(embedder: Arc<dyn TextEmbedder>, robot_width: Option<f64>) -> Self {
+        Self {
+            embedder,
+            robot_width,
+            tag_vectors: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The shown node serving `intent` best with the shortest route from `here`, and
+    /// the room the robot is in once there; or why there is none.
+    fn best_target(
+        &self,
+        graph: &SceneGraph,
+        shown: &[&Node],
+        intent: &SearchIntent,
+        here: &str,
+    ) -> Result<(String, String), String> {
+        let scored: Vec<(u8, &Node)> = shown
+            .iter()
+            .filter_map(|n| score(graph, intent, n).map(|s| (s, *n)))
+            .collect();
+        let Some(best) = scored.iter().map(|(s, _)| *s).max() else {
+            return Err(format!(
+                "the graph shown has nothing that {}",
+                describe(intent)
+            ));
+        };
+        let mut nearest: Option<(f64, String, String)> = None;
+        for (_, node) in scored.iter().filter(|(s, _)| *s == best) {
+            let Some(room) = room_of(graph, &node.id) else {
+                continue;
+            };
+            let route = graph.route(here, &room, self.robot_width).ok().flatten();
+            if let Some(r) = route
+                && nearest.as_ref().is_none_or(|(len, _, _)| r.length < *len)
+            {
+                nearest = Some((r.length, node.id.clone(), room));
+            }
+        }
+        nearest.map(|(_, id, room)| (id, room)).ok_or_else(|| {
+            format!(
+                "every node that {} is behind a blocked passage",
+                describe(intent)
+            )
+        })
+    }
+
+    /// The unexplored room to expand for `intent` (text `goal`), most promising first.
+    fn room_to_expand(
+        &self,
+        graph: &SceneGraph,
+        goal: &str,
+        intent: &SearchIntent,
+        explored: &dyn Fn(&str) -> bool,
+    ) -> Result<Option<String>, ReasonError> {
+        if let Some(room) = intent.rooms.iter().find(|r| !explored(r)) {
+            return Ok(Some(room.clone()));
+        }
+        let open: Vec<&Node> = graph.rooms().filter(|r| !explored(&r.id)).collect();
+        if open.is_empty() {
+            return Ok(None);
+        }
+        // What the goal is about, in the words a room's category would share.
+        let about = [
+            goal.to_owned(),
+            intent.tags.join(" "),
+            intent.affordances.join(" "),
+        ];
+        let g = self.vector(about.join(" ").trim())?;
+        let mut best: Option<(f32, &Node)> = None;
+        for room in open {
+            let s = cosine(&g, &self.vector(&room.tag)?);
+            if best.is_none_or(|(b, _)| s > b) {
+                best = Some((s, room));
+            }
+        }
+        Ok(best.map(|(_, r)| r.id.clone()))
+    }
+
+    /// The embedding of `text`, cached.
+    fn vector(&self, text: &str) -> Result<Vec<f32>, ReasonError> {
+        let mut cache = self
+            .tag_vectors
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        if let Some(v) = cache.get(text) {
+            return Ok(v.clone());
+        }
+        let v = self
+            .embedder
+            .embed(text)
+            .map_err(|e| ReasonError::Invalid(format!("cannot embed {text:?}: {e}")))?;
+        cache.insert(text.to_owned(), v.clone());
+        Ok(v)
+    }
+}
+
+impl Reasoner for OfflineReasoner {
+    fn name(&self) -> String {
+        "offline".to_owned()
+    }
+
+    fn decompose(&self, task: &str) -> Result<Answer<Vec<String>>, ReasonError> {
+        let parts = decompose(task);
+        if parts.is_empty() {
+            return Err(ReasonError::Invalid(format!("no sub-task in {task:?}")));
+        }
+        Ok(Answer::free(parts))
+    }
+
+    fn select(&self, q: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError> {
+        let intent = search_intent(q.subtask, q.graph);
+        if intent.is_empty() {
+            let top = q.candidates.first().map(|c| c.id.clone());
+            return Ok(Answer::free(top.into_iter().collect()));
+        }
+        let scored: Vec<(u8, &Candidate)> = q
+            .candidates
+            .iter()
+            .filter_map(|c| {
+                let node = q.graph.node(&c.id)?;
+                score(q.graph, &intent, node).map(|s| (s, c))
+            })
+            .collect();
+        let best = scored.iter().map(|(s, _)| *s).max();
+        let selected = scored
+            .iter()
+            .filter(|(s, _)| Some(*s) == best)
+            .map(|(_, c)| c.id.clone())
+            .collect();
+        Ok(Answer::free(selected))
+    }
+
+    fn plan(&self, q: &PlanQuestion<'_>) -> Result<Answer<PlanAnswer>, ReasonError> {
+        let shown: Vec<&Node> = shown_targets(q.graph, q.view);
+        let Some(mut here) = q
+            .start_room
+            .map(str::to_owned)
+            .or_else(|| q.graph.rooms().next().map(|r| r.id.clone()))
+        else {
+            return Ok(Answer::free(PlanAnswer::NotPlannable(
+                "the graph has no room".into(),
+            )));
+        };
+        let mut visit = Vec::new();
+        for part in decompose(q.goal) {
+            let intent = search_intent(&part, q.graph);
+            let (id, room) = if intent.is_empty() {
+                match self.most_similar(q.graph, &part, &shown)? {
+                    Some(found) => found,
+                    None => return Ok(not_plannable(format!("nothing shown fits {part:?}"))),
+                }
+            } else {
+                match self.best_target(q.graph, &shown, &intent, &here) {
+                    Ok(found) => found,
+                    Err(why) => return Ok(not_plannable(format!("{part}: {why}"))),
+                }
+            };
+            if room != id {
+                visit.push(room.clone());
+            }
+            visit.push(id);
+            here = room;
+        }
+        Ok(Answer::free(PlanAnswer::Visit(visit)))
+    }
+
+    fn explore(&self, q: &ExploreQuestion<'_>) -> Result<Answer<Explore>, ReasonError> {
+        let parts = decompose(q.task);
+        let intents: Vec<SearchIntent> = parts.iter().map(|p| search_intent(p, q.graph)).collect();
+        let shown = shown_targets(q.graph, q.view);
+        let expanded: Vec<&Node> = q
+            .graph
+            .rooms()
+            .filter(|r| {
+                q.graph
+                    .room_objects(&r.id)
+                    .is_ok_and(|objs| objs.iter().any(|o| q.view.contains(&o.id)))
+            })
+            .collect();
+        let serves = |node: &Node| intents.iter().any(|i| score(q.graph, i, node).is_some());
+        for room in &expanded {
+            let objects = q.graph.room_objects(&room.id).unwrap_or_default();
+            if !objects.iter().any(|o| serves(o)) {
+                return Ok(Answer::free(Explore::Contract(room.id.clone())));
+            }
+        }
+        let here = q.start_room.unwrap_or_default();
+        let explored = |room: &str| q.memory.contains(&expanded_note(room));
+        for (part, intent) in parts.iter().zip(&intents) {
+            let served =
+                !intent.is_empty() && self.best_target(q.graph, &shown, intent, here).is_ok();
+            if served || intent.is_empty() {
+                continue;
+            }
+            if let Some(room) = self.room_to_expand(q.graph, part, intent, &explored)? {
+                return Ok(Answer::free(Explore::Expand(room)));
+            }
+        }
+        Ok(Answer::free(Explore::Done))
+    }
+}
+
+impl OfflineReasoner {
+    /// For a goal naming nothing the graph knows: the shown room or object whose
+    /// category is most similar to it, and its room.
+    fn most_similar(
+        &self,
+        graph: &SceneGraph,
+        goal: &str,
+        shown: &[&Node],
+    ) -> Result<Option<(String, String)>, ReasonError> {
+        let g = self.vector(goal)?;
+        let mut best: Option<(f32, &Node)> = None;
+        for node in shown {
+            let s = cosine(&g, &self.vector(&node.tag)?);
+            if best.is_none_or(|(b, _)| s > b) {
+                best = Some((s, node));
+            }
+        }
+        Ok(best.and_then(|(_, n)| Some((n.id.clone(), room_of(graph, &n.id)?))))
+    }
+}
+
+fn not_plannable(why: String) -> Answer<PlanAnswer> {
+    Answer::free(PlanAnswer::NotPlannable(why))
+}
+
+/// The rooms and objects a view shows, in text order.
+fn shown_targets<'g>(graph: &'g SceneGraph, view: &GraphView) -> Vec<&'g Node> {
+    view.nodes(graph)
+        .into_iter()
+        .filter(|n| matches!(graph.kind(&n.id), Some(NodeKind::Room | NodeKind::Object)))
+        .collect()
+}
+
+/// The room the robot must be in to reach node `id` (itself for a room).
+fn room_of(graph: &SceneGraph, id: &str) -> Option<String> {
+    match graph.kind(id)? {
+        NodeKind::Room => Some(id.to_owned()),
+        NodeKind::Object => graph.object_room(id).ok().map(|r| r.id.clone()),
+        _ => None,
+    }
+}
+
+/// How well `node` serves `intent`: an object of a named category [`TAG_MATCH`], else
+/// one per named action it affords (objects only within the named rooms, when rooms are
+/// named); a named room 1, only when the goal names no category or action.
+fn score(graph: &SceneGraph, intent: &SearchIntent, node: &Node) -> Score {
+    let wants_object = !intent.tags.is_empty() || !intent.affordances.is_empty();
+    match graph.kind(&node.id)? {
+        NodeKind::Object if wants_object => {
+            let room = graph.object_room(&node.id).ok()?;
+            if !intent.rooms.is_empty() && !intent.rooms.contains(&room.id) {
+                return None;
+            }
+            let afforded = node
+                .affordances
+                .iter()
+                .filter(|a| intent.affordances.contains(a))
+                .count();
+            if intent.tags.contains(&node.tag) {
+                Some(TAG_MATCH)
+            } else {
+                u8::try_from(afforded).ok().filter(|&n| n > 0)
+            }
+        }
+        NodeKind::Room if !wants_object && intent.rooms.contains(&node.id) => Some(1),
+        _ => None,
+    }
+}
+
+/// What the intent asks for, in words.
+fn describe(intent: &SearchIntent) -> String {
+    let mut parts = Vec::new();
+    if !intent.tags.is_empty() {
+        parts.push(format!("is a {}", intent.tags.join(" or ")));
+    }
+    if !intent.affordances.is_empty() {
+        parts.push(format!("affords {}", intent.affordances.join(" or ")));
+    }
+    if !intent.rooms.is_empty() {
+        parts.push(format!("is in {}", intent.rooms.join(" or ")));
+    }
+    parts.join(" and ")
+}
