@@ -83,8 +83,23 @@ impl Engine {
         settings: EngineSettings,
     ) -> Result<Self, RetrieveError> {
         let index = RetrievalIndex::build(&graph, embedder.as_ref())?;
+        Ok(Self::with_index(
+            graph, index, embedder, reasoner, counter, settings,
+        ))
+    }
+
+    /// An engine over `graph` whose node features `index` already holds, embedded with
+    /// `embedder` (the bench builds one index per house and an engine per episode).
+    pub fn with_index(
+        graph: SceneGraph,
+        index: RetrievalIndex,
+        embedder: Arc<dyn TextEmbedder>,
+        reasoner: Arc<dyn Reasoner>,
+        counter: TokenCounter,
+        settings: EngineSettings,
+    ) -> Self {
         let full_tokens = counter.view_tokens(&graph, &GraphView::full(&graph));
-        Ok(Self {
+        Self {
             state: Mutex::new(State {
                 graph,
                 index,
@@ -96,7 +111,7 @@ impl Engine {
             reasoner,
             counter,
             settings,
-        })
+        }
     }
 
     /// A copy of the long-term graph as it is now.

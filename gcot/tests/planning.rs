@@ -6,7 +6,10 @@ mod common;
 use std::sync::Arc;
 
 use serp_embed::HashEmbedder;
-use serp_gcot::{Encoding, Engine, EngineSettings, OfflineReasoner, TokenCounter, load_json};
+use serp_gcot::{
+    Answer, Encoding, Engine, EngineSettings, Explore, ExploreQuestion, OfflineReasoner,
+    PlanAnswer, PlanQuestion, ReasonError, Reasoner, SelectQuestion, TokenCounter, load_json,
+};
 use serp_gcot_api::{ErrorCode, Feedback, Method, PlanRequest, PlanResponse, Pose, TargetKind};
 
 fn engine() -> Engine {
@@ -207,4 +210,55 @@ fn an_empty_task_is_a_bad_request() {
         .plan(request("  ", [0.0; 3], Method::Gcot))
         .unwrap_err();
     assert_eq!(err.code, ErrorCode::BadRequest);
+}
+
+/// A reasoner that answers every question with nodes it was never shown.
+struct Liar;
+
+impl Reasoner for Liar {
+    fn name(&self) -> String {
+        "liar".into()
+    }
+    fn decompose(&self, task: &str) -> Result<Answer<Vec<String>>, ReasonError> {
+        Ok(Answer::free(vec![task.to_owned()]))
+    }
+    fn select(&self, q: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError> {
+        // Half right: one real candidate, so the plan question is reached.
+        Ok(Answer::free(
+            q.candidates.iter().take(1).map(|c| c.id.clone()).collect(),
+        ))
+    }
+    fn plan(&self, _: &PlanQuestion<'_>) -> Result<Answer<PlanAnswer>, ReasonError> {
+        // The study is in the graph but never in the distilled view; sink_42 is nowhere.
+        Ok(Answer::free(PlanAnswer::Visit(vec![
+            "study".into(),
+            "sink_42".into(),
+        ])))
+    }
+    fn explore(&self, _: &ExploreQuestion<'_>) -> Result<Answer<Explore>, ReasonError> {
+        Ok(Answer::free(Explore::Expand("sink_42".into())))
+    }
+}
+
+#[test]
+fn answers_naming_unseen_nodes_never_reach_a_plan() {
+    let graph = load_json(&common::fixture("home.json")).unwrap();
+    let e = Engine::new(
+        graph,
+        Arc::new(HashEmbedder::default()),
+        Arc::new(Liar),
+        TokenCounter::new(Encoding::O200kBase),
+        EngineSettings::default(),
+    )
+    .unwrap();
+    for method in [Method::Gcot, Method::Sayplan] {
+        let err = e
+            .plan(request("find the kettle", [1.0, 1.0, 0.0], method))
+            .unwrap_err();
+        assert_eq!(err.code, ErrorCode::NotPlannable, "{method:?}: {err}");
+        assert!(
+            err.message.contains("not in the graph shown") || err.message.contains("not a room"),
+            "{err}"
+        );
+    }
 }
