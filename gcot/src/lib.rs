@@ -6,7 +6,7 @@
 //! Section IV-B of the SERP paper) distils a small task-specific subgraph 𝒢̂, and which
 //! the SayPlan baseline expands and contracts.
 //!
-//! This crate currently provides the scene graph and the first GCOT steps:
+//! The scene graph and what is built on it:
 //!
 //! - [`graph`]: the model ([`SceneGraph`], [`Node`], [`Edge`]), its queries and the
 //!   mutations failure feedback needs (block a passage, remove or move an object);
@@ -14,8 +14,6 @@
 //! - [`load`]: the hierarchical JSON format (read and write) and the HOV-SG export
 //!   directory layout;
 //! - [`error`]: errors that say what was wrong and in which file and field;
-//! - [`decompose`](mod@decompose): the offline reasoner's split of an instruction into sub-tasks, and what
-//!   each needs from the graph;
 //! - [`features`]: Element_Feature, one line of semantic attributes per node;
 //! - [`retrieve`]: Retrieve_Element, top-k similarity over those lines with any
 //!   [`serp_embed::TextEmbedder`] (MiniLM with the `minilm` feature);
@@ -23,10 +21,23 @@
 //!   distilled, SayPlan's expanded rooms), so every method is charged alike;
 //! - [`tokens`]: tiktoken counts of that text and the reduction of graph tokens (RGTR).
 //!
-//! Still to come: the language-model client, the rest of the offline reasoner, the GCOT
-//! loop, the SayPlan baseline, and the HTTP service the daemon calls.
-
-#![warn(missing_docs)]
+//! The planners and who answers their questions:
+//!
+//! - [`reason`]: the [`Reasoner`] trait — decompose, select, plan, explore — and its
+//!   question and answer types;
+//! - [`offline`]: [`OfflineReasoner`], every step deterministic from the graph and the
+//!   embeddings (the default), with [`decompose`](mod@decompose)'s split of an
+//!   instruction and the search intent of each sub-task;
+//! - [`model_reasoner`]: [`ModelReasoner`], every step asked of a chat model over the
+//!   OpenAI-compatible API (strict JSON schemas, answers validated against what was shown);
+//! - [`gcot`]: the GCOT loop (retrieve, select, distil 𝒢̂, plan, resample, merge);
+//! - [`sayplan`]: the SayPlan baseline (collapse, expand/contract, plan, verify, replan);
+//! - [`plan`]: chosen nodes → `goto` steps with the doors on the way, checked against the
+//!   graph, so no plan names an unknown node;
+//! - [`planner`]: what both planners share (scene, limits, token account, result);
+//! - [`engine`]: the long-term graph behind the service: feedback in, plan out.
+//!
+//! #![warn(missing_docs)]
 
 pub mod decompose;
 pub mod engine;
