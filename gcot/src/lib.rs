@@ -36,6 +36,7 @@ pub mod load;
 pub mod reason;
 pub mod retrieve;
 pub mod route;
+pub mod service;
 pub mod tokens;
 pub mod view;
 
@@ -45,8 +46,12 @@ pub use features::feature_text;
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
-pub use reason::{Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner, SelectQuestion};
+pub use reason::{
+    Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner,
+    SelectQuestion,
+};
 pub use retrieve::{Hit, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError};
 pub use route::Route;
+pub use service::{PlanHandler, ServiceSettings, router, serve};
 pub use tokens::{Encoding, Rgtr, TokenCounter};
 pub use view::{GRAPH_FORMAT, GraphView};
