@@ -338,3 +338,13 @@ fn failure(f: PlanFailure) -> ApiError {
     };
     ApiError::new(code, f.to_string())
 }
+
+impl crate::service::PlanHandler for Engine {
+    fn plan(&self, request: PlanRequest) -> Result<PlanResponse, ApiError> {
+        Engine::plan(self, request)
+    }
+
+    fn health(&self) -> Health {
+        Engine::health(self)
+    }
+}

@@ -54,6 +54,7 @@ pub mod reason;
 pub mod retrieve;
 pub mod route;
 pub mod sayplan;
+pub mod service;
 pub mod tokens;
 pub mod view;
 
@@ -76,5 +77,6 @@ pub use reason::{
 pub use retrieve::{Hit, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError};
 pub use route::Route;
 pub use sayplan::{MAX_REPLANS, SayPlan};
+pub use service::{PlanHandler, ServiceSettings, router, serve};
 pub use tokens::{Encoding, Rgtr, TokenCounter};
 pub use view::{GRAPH_FORMAT, GraphView};
