@@ -21,7 +21,9 @@
 //!   [`serp_embed::TextEmbedder`] (MiniLM with the `minilm` feature);
 //! - [`view`]: the one prompt text of the graph or any part of it (full, collapsed,
 //!   distilled, SayPlan's expanded rooms), so every method is charged alike;
-//! - [`tokens`]: tiktoken counts of that text and the reduction of graph tokens (RGTR).
+//! - [`tokens`]: tiktoken counts of that text and the reduction of graph tokens (RGTR);
+//! - [`suite`]: the benchmark houses and their tasks with accepted answers and injected
+//!   failures.
 //!
 //! Still to come: the language-model client, the rest of the offline reasoner, the GCOT
 //! loop, the SayPlan baseline, and the HTTP service the daemon calls.
@@ -36,6 +38,7 @@ pub mod load;
 pub mod reason;
 pub mod retrieve;
 pub mod route;
+pub mod suite;
 pub mod tokens;
 pub mod view;
 
@@ -45,8 +48,14 @@ pub use features::feature_text;
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
-pub use reason::{Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner, SelectQuestion};
+pub use reason::{
+    Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner,
+    SelectQuestion,
+};
 pub use retrieve::{Hit, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError};
 pub use route::Route;
+pub use suite::{
+    HouseTasks, PhysicalFailure, SemanticFailure, Task, TaskKind, load_suite, load_tasks,
+};
 pub use tokens::{Encoding, Rgtr, TokenCounter};
 pub use view::{GRAPH_FORMAT, GraphView};

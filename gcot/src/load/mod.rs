@@ -16,12 +16,12 @@ use serde::de::DeserializeOwned;
 use crate::error::{FileErrorKind, GraphFileError};
 
 /// The text of `file`, or an error naming it.
-fn read_text(file: &Path) -> Result<String, GraphFileError> {
+pub(crate) fn read_text(file: &Path) -> Result<String, GraphFileError> {
     std::fs::read_to_string(file).map_err(|e| GraphFileError::new(file, "", FileErrorKind::Io(e)))
 }
 
 /// Parses `text` (the content of `file`) as a `T`; a failure names the field path.
-fn parse<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, GraphFileError> {
+pub(crate) fn parse<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, GraphFileError> {
     let json_error = |e: serde_json::Error| FileErrorKind::Json(e.to_string());
     let mut de = serde_json::Deserializer::from_str(text);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
