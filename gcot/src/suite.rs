@@ -145,11 +145,11 @@ impl Task {
 /// graph names the house file.
 pub fn load_tasks(path: &Path) -> Result<HouseTasks, GraphFileError> {
     let file: TaskFile = parse(path, &read_text(path)?)?;
-    let invalid = |field: &str, message: String| {
+    let rule_break = |field: &str, message: String| {
         GraphFileError::new(path, field, FileErrorKind::Invalid(message))
     };
     if Path::new(&file.house).file_name() != Some(file.house.as_ref()) {
-        return Err(invalid(
+        return Err(rule_break(
             "house",
             format!("{:?} is not a file name in houses/", file.house),
         ));
@@ -161,7 +161,7 @@ pub fn load_tasks(path: &Path) -> Result<HouseTasks, GraphFileError> {
     for (i, task) in file.tasks.iter().enumerate() {
         if !ids.insert(task.id.as_str()) {
             let message = format!("duplicate task id {:?}", task.id);
-            return Err(invalid(&format!("tasks[{i}].id"), message));
+            return Err(rule_break(&format!("tasks[{i}].id"), message));
         }
         check_task(task, &graph).map_err(|(field, kind)| {
             GraphFileError::new(path, format!("tasks[{i}].{field}"), kind)
@@ -194,41 +194,53 @@ type TaskError = (String, FileErrorKind);
 
 /// Checks one task against its house graph.
 fn check_task(task: &Task, graph: &SceneGraph) -> Result<(), TaskError> {
-    let invalid = |field: &str, message: &str| {
-        Err((field.to_owned(), FileErrorKind::Invalid(message.to_owned())))
-    };
     if task.instruction.trim().is_empty() {
         return invalid("instruction", "the instruction is empty");
     }
-    if task.accepted.is_empty() {
-        return invalid(
-            "accepted",
-            "no accepted group: a task has at least one goal",
-        );
-    }
+    expect(graph, &task.start_room, ROOM, "start_room")?;
+    check_goals(task, graph)?;
+    check_failures(task, graph)
+}
+
+/// A [`FileErrorKind::Invalid`] rule break at `field`.
+fn invalid(field: &str, message: &str) -> Result<(), TaskError> {
+    Err((field.to_owned(), FileErrorKind::Invalid(message.to_owned())))
+}
+
+/// Checks the accepted groups: as many as the kind needs, none empty, every id a room or
+/// object of the graph.
+fn check_goals(task: &Task, graph: &SceneGraph) -> Result<(), TaskError> {
     match (task.kind, task.accepted.len()) {
+        (_, 0) => {
+            return invalid(
+                "accepted",
+                "no accepted group: a task has at least one goal",
+            );
+        }
         (TaskKind::Searching, 1) => {}
         (TaskKind::Planning, n) if n > 1 => {}
         (TaskKind::Searching, n) => {
-            return invalid(
-                "accepted",
-                &format!("a searching task has exactly one group, this one has {n}"),
-            );
+            let message = format!("a searching task has exactly one group, this one has {n}");
+            return invalid("accepted", &message);
         }
         (TaskKind::Planning, _) => {
             return invalid("accepted", "a planning task has two or more groups");
         }
     }
-    expect(graph, &task.start_room, ROOM, "start_room")?;
     for (g, group) in task.accepted.iter().enumerate() {
         if group.is_empty() {
             return invalid(&format!("accepted[{g}]"), "empty accepted group");
         }
         for (k, id) in group.iter().enumerate() {
-            let field = format!("accepted[{g}][{k}]");
-            expect(graph, id, GOAL, &field)?;
+            expect(graph, id, GOAL, &format!("accepted[{g}][{k}]"))?;
         }
     }
+    Ok(())
+}
+
+/// Checks the failures: the missing object is one of several in the first group, the
+/// blocked pairs are passages of the graph.
+fn check_failures(task: &Task, graph: &SceneGraph) -> Result<(), TaskError> {
     if let Some(s) = &task.semantic_failure {
         let field = "semantic_failure.missing";
         expect(graph, &s.missing, OBJECT, field)?;
@@ -243,11 +255,8 @@ fn check_task(task: &Task, graph: &SceneGraph) -> Result<(), TaskError> {
             return invalid(field, "the missing object is the first group's only member");
         }
     }
-    for (b, [x, y]) in task
-        .physical_failure
-        .iter()
-        .flat_map(|p| p.blocked.iter().enumerate())
-    {
+    let blocked = task.physical_failure.iter().flat_map(|p| &p.blocked);
+    for (b, [x, y]) in blocked.enumerate() {
         let field = format!("physical_failure.blocked[{b}]");
         expect(graph, x, ROOM, &format!("{field}[0]"))?;
         expect(graph, y, ROOM, &format!("{field}[1]"))?;

@@ -218,6 +218,11 @@ fn malformed_task_files_give_errors_naming_the_file_and_field() {
             "empty accepted group",
         ),
         (
+            Box::new(|d| d["tasks"][9]["accepted"] = json!([])),
+            "tasks[9].accepted",
+            "no accepted group",
+        ),
+        (
             Box::new(|d| d["tasks"][3]["accepted"][0][0] = json!("cup_nowhere_9")),
             "tasks[3].accepted[0][0]",
             "unknown node \"cup_nowhere_9\"",
