@@ -19,7 +19,9 @@
 //!   [`serp_embed::TextEmbedder`] (MiniLM with the `minilm` feature);
 //! - [`view`]: the one prompt text of the graph or any part of it (full, collapsed,
 //!   distilled, SayPlan's expanded rooms), so every method is charged alike;
-//! - [`tokens`]: tiktoken counts of that text and the reduction of graph tokens (RGTR).
+//! - [`tokens`]: tiktoken counts of that text and the reduction of graph tokens (RGTR);
+//! - [`suite`]: the benchmark houses and their tasks with accepted answers and injected
+//!   failures.
 //!
 //! The planners and who answers their questions:
 //!
@@ -39,6 +41,7 @@
 //!
 //! #![warn(missing_docs)]
 
+pub mod bench;
 pub mod decompose;
 pub mod engine;
 pub mod error;
@@ -55,6 +58,7 @@ pub mod retrieve;
 pub mod route;
 pub mod sayplan;
 pub mod service;
+pub mod suite;
 pub mod tokens;
 pub mod view;
 
@@ -78,5 +82,8 @@ pub use retrieve::{Hit, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError};
 pub use route::Route;
 pub use sayplan::{MAX_REPLANS, SayPlan};
 pub use service::{PlanHandler, ServiceSettings, router, serve};
+pub use suite::{
+    HouseTasks, PhysicalFailure, SemanticFailure, Task, TaskKind, load_suite, load_tasks,
+};
 pub use tokens::{Encoding, Rgtr, TokenCounter};
 pub use view::{GRAPH_FORMAT, GraphView};

@@ -1,0 +1,281 @@
+//! `serp-gcot`: the GCOT global-replanning service and its bench.
+//!
+//! - `serp-gcot serve --graph PATH --listen 127.0.0.1:8471`: `POST /v1/plan`,
+//!   `GET /healthz` over the scene graph at PATH (a hierarchical JSON file, or a HOV-SG
+//!   export directory).
+//! - `serp-gcot bench --suite gcot/suite --out DIR`: GCOT against SayPlan on the task
+//!   suite; prints a markdown table and writes `bench.md` and `bench.json`.
+//!
+//! Both use the offline reasoner unless `--model` names a chat model on an
+//! OpenAI-compatible server, and the hashing embedder unless `--embedder minilm`.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use serp_embed::{HashEmbedder, TextEmbedder};
+use serp_gcot::bench::{Bench, Progress, markdown, summarise};
+use serp_gcot::service::{ServiceSettings, serve};
+use serp_gcot::suite::load_suite;
+use serp_gcot::{
+    DEFAULT_TOUCH_TOLERANCE, Engine, EngineSettings, Limits, ModelReasoner, OfflineReasoner,
+    Reasoner, SceneGraph, TokenCounter, load_hovsg, load_json,
+};
+use serp_gcot_api::Method;
+use serp_llm::{OpenAiClient, OpenAiSettings};
+
+#[derive(Parser)]
+#[command(
+    name = "serp-gcot",
+    version,
+    about = "GCOT global replanning over scene graphs"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve POST /v1/plan and GET /healthz.
+    Serve(ServeArgs),
+    /// Run GCOT and SayPlan on the task suite.
+    Bench(BenchArgs),
+}
+
+/// What both commands plan with.
+#[derive(Args)]
+struct PlanningArgs {
+    /// Text embedder for retrieval.
+    #[arg(long, value_enum, default_value_t = EmbedderKind::Hash)]
+    embedder: EmbedderKind,
+    /// Directory of the MiniLM model files (default: the set-up's cache).
+    #[arg(long)]
+    minilm_dir: Option<PathBuf>,
+    /// Chat model name; without it the offline reasoner answers.
+    #[arg(long)]
+    model: Option<String>,
+    /// OpenAI-compatible API base for --model.
+    #[arg(long, default_value = "https://api.openai.com/v1")]
+    base_url: String,
+    /// Environment variable holding the API key for --model.
+    #[arg(long, default_value = "OPENAI_API_KEY")]
+    api_key_env: String,
+    /// Narrowest passage the robot fits through, metres.
+    #[arg(long, default_value_t = 0.6)]
+    robot_width: f64,
+    /// Most wall time per plan request, seconds.
+    #[arg(long, default_value_t = 30.0)]
+    timeout_s: f64,
+}
+
+#[derive(Args)]
+struct ServeArgs {
+    /// The scene graph: a hierarchical JSON file or a HOV-SG export directory.
+    #[arg(long)]
+    graph: PathBuf,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:8471")]
+    listen: SocketAddr,
+    /// Environment variable holding the bearer token clients must send (unset: none).
+    #[arg(long)]
+    token_env: Option<String>,
+    /// Largest request body accepted, bytes.
+    #[arg(long, default_value_t = 64 * 1024)]
+    max_body: usize,
+    #[command(flatten)]
+    planning: PlanningArgs,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// The suite directory (holding houses/ and tasks/).
+    #[arg(long, default_value = "gcot/suite")]
+    suite: PathBuf,
+    /// Where to write bench.md and bench.json.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    planning: PlanningArgs,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum EmbedderKind {
+    /// Feature hashing of words and trigrams (always available; not a language model).
+    Hash,
+    /// all-MiniLM-L6-v2 (needs the `minilm` build feature and the model files).
+    Minilm,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match Cli::parse().command {
+        Command::Serve(args) => run_serve(args),
+        Command::Bench(args) => run_bench(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("serp-gcot: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_serve(args: ServeArgs) -> Result<(), String> {
+    let graph = load_graph(&args.graph)?;
+    let (embedder, reasoner) = planning_parts(&args.planning)?;
+    let token = match &args.token_env {
+        Some(var) => {
+            Some(std::env::var(var).map_err(|_| format!("--token-env: {var} is not set"))?)
+        }
+        None => None,
+    };
+    let engine = Engine::new(
+        graph,
+        embedder,
+        reasoner,
+        counter(&args.planning),
+        engine_settings(&args.planning),
+    )
+    .map_err(|e| format!("embedding the graph: {e}"))?;
+    let settings = ServiceSettings {
+        token,
+        max_body_bytes: args.max_body,
+        plan_timeout: Duration::from_secs_f64(args.planning.timeout_s + 1.0),
+        ..ServiceSettings::default()
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("tokio runtime: {e}"))?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(args.listen)
+            .await
+            .map_err(|e| format!("--listen {}: {e}", args.listen))?;
+        tracing::info!(addr = %args.listen, "serving");
+        let shutdown = async {
+            let _ = tokio::signal::ctrl_c().await;
+        };
+        serve(listener, Arc::new(engine), settings, shutdown)
+            .await
+            .map_err(|e| format!("serving: {e}"))
+    })
+}
+
+fn run_bench(args: BenchArgs) -> Result<(), String> {
+    let suite = load_suite(&args.suite).map_err(|e| e.to_string())?;
+    let (embedder, reasoner) = planning_parts(&args.planning)?;
+    let methods = vec![Method::Gcot, Method::Sayplan];
+    let bench = Bench {
+        embedder,
+        reasoner,
+        counter: counter(&args.planning),
+        settings: engine_settings(&args.planning),
+        methods: methods.clone(),
+    };
+    let total = suite.iter().map(|h| h.tasks.len()).sum::<usize>() * methods.len();
+    let mut progress = Progress::new(total);
+    let mut episodes = Vec::new();
+    for house in &suite {
+        episodes.extend(bench.run_house(house, &mut |e| progress.tick(e))?);
+    }
+    let summaries = summarise(&episodes, &methods);
+    let table = markdown(&summaries);
+    let header = format!(
+        "{} houses, {} episodes; embedder {}, reasoner {}, {}\n\n",
+        suite.len(),
+        episodes.len(),
+        bench.embedder.name(),
+        bench.reasoner.name(),
+        bench.counter.encoding().name()
+    );
+    print!("{header}{table}");
+    if let Some(out) = args.out {
+        std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+        write(&out.join("bench.md"), &format!("{header}{table}"))?;
+        let json = serde_json::json!({"summaries": summaries, "episodes": episodes});
+        write(&out.join("bench.json"), &format!("{json:#}\n"))?;
+    }
+    Ok(())
+}
+
+fn write(path: &Path, text: &str) -> Result<(), String> {
+    std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// A JSON graph file, or a HOV-SG export directory.
+fn load_graph(path: &Path) -> Result<SceneGraph, String> {
+    if path.is_dir() {
+        load_hovsg(path, DEFAULT_TOUCH_TOLERANCE).map_err(|e| e.to_string())
+    } else {
+        load_json(path).map_err(|e| e.to_string())
+    }
+}
+
+type Parts = (Arc<dyn TextEmbedder>, Arc<dyn Reasoner>);
+
+fn planning_parts(args: &PlanningArgs) -> Result<Parts, String> {
+    let embedder = embedder(args)?;
+    let reasoner: Arc<dyn Reasoner> = match &args.model {
+        None => Arc::new(OfflineReasoner::new(
+            embedder.clone(),
+            Some(args.robot_width),
+        )),
+        Some(model) => {
+            let settings = OpenAiSettings {
+                base_url: args.base_url.clone(),
+                model: model.clone(),
+                api_key_env: args.api_key_env.clone(),
+                ..OpenAiSettings::default()
+            };
+            let client = OpenAiClient::new(&settings).map_err(|e| format!("--model: {e}"))?;
+            Arc::new(ModelReasoner::new(client, model.clone()))
+        }
+    };
+    Ok((embedder, reasoner))
+}
+
+fn embedder(args: &PlanningArgs) -> Result<Arc<dyn TextEmbedder>, String> {
+    match args.embedder {
+        EmbedderKind::Hash => Ok(Arc::new(HashEmbedder::default())),
+        EmbedderKind::Minilm => minilm(args.minilm_dir.as_deref()),
+    }
+}
+
+#[cfg(feature = "minilm")]
+fn minilm(dir: Option<&Path>) -> Result<Arc<dyn TextEmbedder>, String> {
+    let model = match dir {
+        Some(dir) => serp_embed::MiniLm::load(dir),
+        None => serp_embed::MiniLm::load_default(),
+    };
+    Ok(Arc::new(model.map_err(|e| format!("MiniLM: {e}"))?))
+}
+
+#[cfg(not(feature = "minilm"))]
+fn minilm(_dir: Option<&Path>) -> Result<Arc<dyn TextEmbedder>, String> {
+    Err("--embedder minilm needs serp-gcot built with --features minilm".to_owned())
+}
+
+fn counter(args: &PlanningArgs) -> TokenCounter {
+    TokenCounter::for_model(args.model.as_deref().unwrap_or("gpt-4o"))
+}
+
+fn engine_settings(args: &PlanningArgs) -> EngineSettings {
+    EngineSettings {
+        limits: Limits {
+            timeout: Duration::from_secs_f64(args.timeout_s),
+            robot_width: Some(args.robot_width),
+            ..Limits::default()
+        },
+        ..EngineSettings::default()
+    }
+}
