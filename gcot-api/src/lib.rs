@@ -5,6 +5,8 @@
 //!   [`ErrorBody`] with an [`ErrorCode`] and the matching HTTP status.
 //! - `GET /healthz`: a [`Health`].
 //!
+//! [`client::GcotClient`] is the daemon's blocking client of both, with retries.
+//!
 //! All positions are metres in the scene graph's frame (right-handed, z up), which the
 //! robot's map frame is registered to. Every type rejects unknown fields, so a typo in a
 //! request is an error rather than a silently ignored option.
@@ -12,6 +14,8 @@
 #![warn(missing_docs)]
 
 use serde::{Deserialize, Serialize};
+
+pub mod client;
 
 /// A point in metres, `[x, y, z]`, z up.
 pub type Point = [f64; 3];
@@ -300,7 +304,12 @@ mod tests {
             r.feedback[0],
             Feedback::ObjectMissing { id: "cup_1".into() }
         );
-        assert_eq!(r.feedback[2], Feedback::StuckAt { position: [1.0, 2.0, 0.0] });
+        assert_eq!(
+            r.feedback[2],
+            Feedback::StuckAt {
+                position: [1.0, 2.0, 0.0]
+            }
+        );
     }
 
     #[test]
