@@ -59,6 +59,12 @@
 //! request_timeout = 60.0            # [s] per attempt; the robot holds meanwhile
 //! max_retries = 3
 //!
+//! [gcot]                            # optional: global replanning; absent = no tasks
+//! url = "http://127.0.0.1:8080"     # the GCOT service's root (POST /v1/plan)
+//! # token_env = "SERP_GCOT_TOKEN"   # environment variable holding its bearer token
+//! timeout_s = 10.0                  # [s] per attempt; the robot holds meanwhile
+//! retries = 2                       # retries on errors worth retrying (5xx, 429, timeouts)
+//!
 //! control_socket = "/run/serpd/serpd.sock"   # local control socket (mode 0600)
 //!
 //! [log]
@@ -106,6 +112,9 @@ pub struct Config {
     /// Local replanning (ASE): the advisor.
     #[serde(default)]
     pub ase: AseConfig,
+    /// Global replanning: the GCOT service; none: no tasks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gcot: Option<GcotConfig>,
     /// Path of the local control socket (`serpd status`, `serpd params dump` use it).
     #[serde(default = "default_socket")]
     pub control_socket: PathBuf,
@@ -241,6 +250,27 @@ impl Default for AseConfig {
     }
 }
 
+/// The GCOT service that plans tasks ([`crate::global_plan`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GcotConfig {
+    /// The service's root URL, `http://` or `https://` (the client posts to `/v1/plan`).
+    pub url: String,
+    /// Name of the environment variable holding the bearer token (read at start-up; it must
+    /// be set then); none: no token.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub token_env: Option<String>,
+    /// Time allowed for one attempt [s].
+    #[serde(default = "default_gcot_timeout")]
+    pub timeout_s: f64,
+    /// Retries after the first attempt (5xx, 429, timeouts, connection errors).
+    #[serde(default = "default_gcot_retries")]
+    pub retries: u32,
+}
+
+/// Most retries `[gcot] retries` accepts: more would hold the robot for minutes.
+pub const MAX_GCOT_RETRIES: u32 = 10;
+
 /// What embeds captions for the parameter memory.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -307,6 +337,12 @@ fn default_agilex_startup() -> f64 {
 }
 fn default_mavlink_startup() -> f64 {
     10.0
+}
+fn default_gcot_timeout() -> f64 {
+    10.0
+}
+fn default_gcot_retries() -> u32 {
+    2
 }
 fn default_stale_after() -> f64 {
     0.5
@@ -409,7 +445,38 @@ impl Config {
         if self.operator.system_id == 0 {
             return Err(invalid("operator.system_id", "0 is the broadcast id"));
         }
-        self.check_ase()
+        self.check_ase()?;
+        self.check_gcot()
+    }
+
+    fn check_gcot(&self) -> Result<(), Invalid> {
+        let Some(gcot) = &self.gcot else {
+            return Ok(());
+        };
+        if !(gcot.url.starts_with("http://") || gcot.url.starts_with("https://")) {
+            return Err(invalid(
+                "gcot.url",
+                format!("{:?} is not an http:// or https:// URL", gcot.url),
+            ));
+        }
+        if gcot
+            .token_env
+            .as_deref()
+            .is_some_and(|v| v.trim().is_empty())
+        {
+            return Err(invalid(
+                "gcot.token_env",
+                "must name a variable (or be left out)",
+            ));
+        }
+        positive("gcot.timeout_s", gcot.timeout_s)?;
+        if gcot.retries > MAX_GCOT_RETRIES {
+            return Err(invalid(
+                "gcot.retries",
+                format!("{} is more than {MAX_GCOT_RETRIES}", gcot.retries),
+            ));
+        }
+        Ok(())
     }
 
     fn check_ase(&self) -> Result<(), Invalid> {
@@ -565,10 +632,12 @@ fn param_key(e: &serp_core::params::ParamError) -> String {
 fn key_line(text: &str, key: &str) -> Option<usize> {
     let (table, leaf) = key.rsplit_once('.').unwrap_or(("", key));
     let src = Source { text, file: "" };
-    let start = if table.is_empty() {
+    let header = format!("[{table}]");
+    let start = if table.is_empty() || text.starts_with(&header) {
         0
     } else {
-        text.find(&format!("[{table}]"))?
+        // At a line start: a commented-out `#[gcot]` is not the table.
+        text.find(&format!("\n{header}"))? + 1
     };
     src.key_span(start..start, leaf)
         .map(|s| serp_core::toml_source::line_of(text, s.start))
@@ -681,6 +750,40 @@ mod tests {
             e.field == "ase.openai" && e.message.contains("ftp://x"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn gcot_is_off_unless_configured_and_its_values_are_checked() {
+        let (text, _) = profile("hunter2.toml");
+        assert_eq!(Config::parse(&text, "h.toml").unwrap().gcot, None);
+        let table = "[gcot]\nurl = \"http://10.0.0.2:8080\"\ntoken_env = \"GCOT_TOKEN\"\n\n[log]";
+        let config = Config::parse(&text.replacen("[log]", table, 1), "h.toml").unwrap();
+        let gcot = config.gcot.clone().unwrap();
+        assert_eq!(gcot.url, "http://10.0.0.2:8080");
+        assert_eq!(gcot.token_env.as_deref(), Some("GCOT_TOKEN"));
+        assert_eq!((gcot.timeout_s, gcot.retries), (10.0, 2), "defaults");
+        assert_eq!(
+            Config::parse(&config.to_toml(), "effective").unwrap(),
+            config
+        );
+        for (bad, key) in [
+            ("url = \"10.0.0.2:8080\"", "gcot.url"),
+            ("url = \"http://x\"\ntimeout_s = 0", "gcot.timeout_s"),
+            ("url = \"http://x\"\nretries = 11", "gcot.retries"),
+            ("url = \"http://x\"\ntoken_env = \" \"", "gcot.token_env"),
+        ] {
+            let edited = text.replacen("[log]", &format!("[gcot]\n{bad}\n\n[log]"), 1);
+            let e = Config::parse(&edited, "h.toml").unwrap_err();
+            assert_eq!(e.field, key, "{bad}: {e}");
+            let leaf = key.trim_start_matches("gcot.");
+            let line = edited
+                .lines()
+                .position(|l| l.starts_with(leaf))
+                .map(|i| i + 1);
+            assert_eq!(e.line, line, "{bad}: {e}");
+        }
+        let e = error("[log]", "[gcot]\nurl = \"http://x\"\ntimeout = 3\n\n[log]");
+        assert!(e.message.contains("timeout"), "{e}");
     }
 
     #[test]

@@ -14,9 +14,13 @@
 //! While driving, every tick goes to [`Recovery`]'s failure detector; on a failure the loop
 //! holds while an ASE epoch is computed, then retries with the new parameters (see
 //! [`crate::recovery`]).
+//!
+//! Every goal's end — reached, ASE exhausted, or dropped — and every kill is told to the
+//! GCOT task board ([`crate::global_plan::TaskBoard`]), which drives a task's next goal.
 
 use crate::config::{ControlConfig, PerceptionConfig};
 use crate::events::Severity;
+use crate::global_plan::GoalEnd;
 use crate::recovery::{AseParts, Recovery, Verdict};
 use crate::state::{ActiveGoal, HoldReason, Mode, NavKind, NavRequest, Shared, Status};
 use nalgebra::Vector2;
@@ -249,15 +253,19 @@ impl<B: Base> ControlLoop<B> {
             NavKind::Goal(goal) if self.shared.safety.arming().is_armed() => {
                 self.set_goal(Some((request.seq, goal)));
             }
-            NavKind::Goal(_) => self.shared.events.emit(
-                Severity::Warning,
-                format_args!("goal dropped: disarmed before it began"),
-            ),
+            NavKind::Goal(_) => {
+                self.shared.task.goal_ended(request.seq, GoalEnd::Dropped);
+                self.shared.events.emit(
+                    Severity::Warning,
+                    format_args!("goal dropped: disarmed before it began"),
+                );
+            }
             NavKind::Hold(reason) => {
                 self.drop_goal();
                 let why = match reason {
                     HoldReason::Operator => "operator",
                     HoldReason::GcsLost => "GCS heartbeat lost",
+                    HoldReason::Replanning => "waiting for a GCOT plan",
                 };
                 self.shared
                     .events
@@ -277,6 +285,14 @@ impl<B: Base> ControlLoop<B> {
     }
 
     fn drop_goal(&mut self) {
+        self.end_goal(GoalEnd::Dropped);
+    }
+
+    /// Gives the goal up, telling the task board how it ended.
+    fn end_goal(&mut self, end: GoalEnd) {
+        if let Some((seq, _)) = self.goal {
+            self.shared.task.goal_ended(seq, end);
+        }
         self.set_goal(None);
     }
 
@@ -284,6 +300,7 @@ impl<B: Base> ControlLoop<B> {
     fn watch_latch(&mut self) {
         let armed = self.shared.safety.arming().is_armed();
         if self.was_armed && !armed {
+            self.shared.task.disarmed();
             self.drop_goal();
         }
         self.was_armed = armed;
@@ -342,18 +359,18 @@ impl<B: Base> ControlLoop<B> {
         let to_goal = (pose.x - goal.x).hypot(pose.y - goal.y);
         if to_goal <= self.config.goal_tolerance {
             self.recovery.arrived(&self.shared);
-            self.drop_goal();
             self.shared.events.emit(
                 Severity::Info,
                 format_args!("goal reached {:.2} {:.2}", goal.x, goal.y),
             );
+            self.end_goal(GoalEnd::Reached);
             return stop;
         }
         match self.recovery.poll(&self.shared) {
             Verdict::Drive => {}
             Verdict::Hold => return stop,
-            Verdict::DropGoal => {
-                self.drop_goal();
+            give_up => {
+                self.give_up(give_up, pose);
                 return stop;
             }
         }
@@ -396,11 +413,20 @@ impl<B: Base> ControlLoop<B> {
         {
             Verdict::Drive => control,
             Verdict::Hold => stop,
-            Verdict::DropGoal => {
-                self.drop_goal();
+            give_up => {
+                self.give_up(give_up, pose);
                 stop
             }
         }
+    }
+
+    /// Ends the goal as recovery's `verdict` says (exhausted at `pose`, or dropped).
+    fn give_up(&mut self, verdict: Verdict, pose: Pose) {
+        let end = match verdict {
+            Verdict::Exhausted => GoalEnd::Exhausted { at: pose },
+            _ => GoalEnd::Dropped,
+        };
+        self.end_goal(end);
     }
 
     /// Smallest signed distance from the footprint at `pose` to the perceived points [m].

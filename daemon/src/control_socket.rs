@@ -6,14 +6,20 @@
 //!
 //! | request | reply |
 //! |---|---|
-//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}}` |
+//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}, "task":{…}}` |
 //! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}, "ase_history":[episodes]}` |
 //! | `{"cmd":"set_params","values":[["MPC_ETA", 1.5], …]}` | `{"ok":true}` — all or nothing |
 //! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true}` |
+//! | `{"cmd":"task","instruction":"…"}` | `{"ok":true,"session":"…"}` — GCOT plans it ([`crate::global_plan`]) |
+//!
+//! `status`'s `task` is the [`TaskReport`](crate::global_plan::TaskReport): `instruction`,
+//! `session`, `state` (`idle`, `planning`, `driving`, `done`, `failed`, `cancelled`), `step`
+//! of `steps`, `target`, `goal`, `plan_text`, `replans` and `last_error`.
 //!
 //! Every failure is `{"error": "…"}`; a malformed line gets one too and the connection stays
 //! usable. Lines longer than [`MAX_LINE`] close the connection.
 
+use crate::global_plan;
 use crate::state::{Goal, NavKind, Shared};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -53,6 +59,12 @@ pub enum Request {
         /// Final heading [rad], if wanted.
         #[serde(default)]
         yaw: Option<f64>,
+    },
+    /// Starts a task: GCOT plans `instruction` from the robot's pose and the robot drives
+    /// the plan (needs `[gcot]` and an armed robot).
+    Task {
+        /// The instruction, in plain language.
+        instruction: String,
     },
 }
 
@@ -128,6 +140,7 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
             "params_version": shared.params.version(),
             "kill_latency_us": shared.kill_latency.summary(),
             "ase": shared.ase.episodes().last(),
+            "task": shared.task.report(),
         }),
         Request::Params => json!({
             "robot_id": shared.robot_id,
@@ -144,6 +157,10 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
                 yaw: *yaw,
             },
         ),
+        Request::Task { instruction } => match global_plan::start_task(shared, instruction) {
+            Ok(session) => json!({"ok": true, "session": session}),
+            Err(why) => json!({"error": why}),
+        },
     }
 }
 

@@ -1,12 +1,13 @@
 //! `serpd run`: starts the base, then the tasks — perception receiver, control loop,
-//! navigator, base watcher, operator link — and runs until SIGINT/SIGTERM or until a task
+//! navigator, base watcher, operator link, and with `[gcot]` the global planner — and runs until SIGINT/SIGTERM or until a task
 //! that safety depends on ends. On the way out the base gets a stop frame.
 
 use crate::config::AdvisorKind;
-use crate::config::{BaseConfig, Config};
+use crate::config::{BaseConfig, Config, GcotConfig};
 use crate::control::ControlLoop;
 use crate::control_socket;
 use crate::events::{Events, Severity};
+use crate::global_plan;
 use crate::navigator::Navigator;
 use crate::operator::{self, Identity, Link, LinkConfig};
 use crate::param_memory::ParamMemory;
@@ -18,6 +19,7 @@ use serp_advisor::{LlmAdvisor, LlmAdvisorSettings, MapView};
 use serp_core::ase::OfflineAdvisor;
 use serp_core::kinematics::Kinematics;
 use serp_core::mpc::RobotModel;
+use serp_gcot_api::client::{ClientSettings, GcotClient};
 use serp_hal::agilex;
 use serp_hal::base::{
     AgileXBase, AgileXConfig, AnyBase, Base, Health, MavlinkBase, MavlinkConfig, RoverSteering,
@@ -98,6 +100,7 @@ impl Daemon {
             events,
         ));
         let advisor = advisor(&config, &robot)?;
+        let gcot = config.gcot.as_ref().map(gcot_client).transpose()?;
         let memory = match &config.ase.memory {
             Some(path) => Some(
                 ParamMemory::configured(path, &config.robot_id, &config.ase, &robot.footprint)
@@ -143,6 +146,13 @@ impl Daemon {
         tasks.spawn_blocking(move || on_own_thread("control loop", control.run(halt)));
         tasks.spawn_blocking(move || on_own_thread("navigator", navigator.run(stopped)));
         tasks.spawn(perception(feed, shared.clone()));
+        if let Some(client) = gcot {
+            let s = shared.clone();
+            tasks.spawn(async move {
+                global_plan::run(s, Arc::new(client)).await;
+                "global planner"
+            });
+        }
         tasks.spawn(watch_base(shared.clone(), base.clone()));
         tasks.spawn(async move {
             if let Err(e) = operator::run(Arc::new(link), events_rx).await {
@@ -280,6 +290,31 @@ fn advisor(config: &Config, robot: &RobotModel) -> Result<BoxedAdvisor, RunError
     info!(model = %openai.model, url = %openai.base_url, vision = ase.vision, "ASE advisor: OpenAI-compatible");
     Ok(Box::new(LlmAdvisor::new(client, settings)))
 }
+
+/// The GCOT client `[gcot]` describes, with the token from its environment variable.
+fn gcot_client(gcot: &GcotConfig) -> Result<GcotClient, RunError> {
+    let token = match &gcot.token_env {
+        Some(var) => Some(std::env::var(var).map_err(|_| {
+            RunError::Setup(format!("gcot.token_env: ${var} is not set (or not UTF-8)"))
+        })?),
+        None => None,
+    };
+    let timeout = Duration::try_from_secs_f64(gcot.timeout_s)
+        .map_err(|e| RunError::Setup(format!("gcot.timeout_s = {}: {e}", gcot.timeout_s)))?;
+    let settings = ClientSettings {
+        base_url: gcot.url.clone(),
+        token,
+        timeout,
+        retries: gcot.retries,
+        backoff: GCOT_BACKOFF,
+    };
+    let client = GcotClient::new(settings).map_err(|e| RunError::Setup(format!("gcot: {e}")))?;
+    info!(url = %gcot.url, "global replanning: GCOT");
+    Ok(client)
+}
+
+/// Wait before the first retry of a GCOT request (doubled for each further one).
+const GCOT_BACKOFF: Duration = Duration::from_millis(500);
 
 /// Opens the bus and runs the driver's start-up sequence.
 async fn start_base(config: &Config) -> Result<AnyBase, RunError> {

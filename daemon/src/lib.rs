@@ -5,7 +5,8 @@
 //! drives ([`memorize`], on a [`course`]) and field dumps ([`memory_import`]) and lists it
 //! ([`memory_list`]). Tasks: the [`control`] loop (50 Hz), the navigator (global path), the operator
 //! link (MAVLink), the perception feed receiver and the base watcher; they share
-//! [`state::Shared`]. Motion reaches the base only through [`safety::Safety`].
+//! [`state::Shared`]. Motion reaches the base only through [`safety::Safety`]. With `[gcot]`,
+//! [`global_plan`] turns tasks into goals and replans when local recovery is exhausted.
 
 pub mod backup;
 pub mod config;
@@ -16,6 +17,7 @@ pub mod daemon;
 pub mod demo;
 pub mod dump;
 pub mod events;
+pub mod global_plan;
 pub mod memorize;
 pub mod memory_cli;
 pub mod memory_import;

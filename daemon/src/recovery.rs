@@ -25,8 +25,8 @@
 //! epochs (and IL schedule) run on across obstacles it has long passed.
 //!
 //! Each episode starts from the loss weights (1, 1, 1, 1) and the parameters in force. An
-//! exhausted episode restores P⁽⁰⁾ and drops the goal (the robot holds; global replanning
-//! takes over there once it exists). A kill, a hold or a new goal abandons an episode; the
+//! exhausted episode restores P⁽⁰⁾ and gives the goal up ([`Verdict::Exhausted`]): the robot
+//! holds, and in a task global replanning ([`crate::global_plan`]) takes over there. A kill, a hold or a new goal abandons an episode; the
 //! parameters stay as they are (visible in PARAM), nothing moves until the operator asks.
 //!
 //! Every failure and epoch is reported as a STATUSTEXT and recorded in the [`AseLog`], which
@@ -328,8 +328,11 @@ pub enum Verdict {
     Drive,
     /// Stand still: an epoch is being computed (or has just failed).
     Hold,
-    /// Give the goal up (ASE exhausted or could not go on); the robot holds.
+    /// Give the goal up (ASE could not go on); the robot holds.
     DropGoal,
+    /// Give the goal up because the episode's epochs are exhausted; the robot holds and a
+    /// task asks GCOT for another plan.
+    Exhausted,
 }
 
 /// An episode in progress.
@@ -646,7 +649,7 @@ impl Recovery {
                 .events
                 .emit(Severity::Warning, format_args!("P0 not restored: {e}"));
         }
-        Verdict::DropGoal
+        Verdict::Exhausted
     }
 
     fn fail(&mut self, shared: &Shared, why: String) -> Verdict {

@@ -1,7 +1,9 @@
 //! What the daemon's tasks share: the safety latch, live parameters, the navigation goal,
-//! the latest status, the perception feed, the global path and the event queue.
+//! the latest status, the perception feed, the global path, the event queue and the GCOT
+//! task board.
 
 use crate::events::Events;
+use crate::global_plan::TaskBoard;
 use crate::perception_feed::Feed;
 use crate::recovery::AseLog;
 use crate::safety::Safety;
@@ -57,6 +59,8 @@ pub enum HoldReason {
     Operator,
     /// The ground station's heartbeat was lost (`fs_gcs_timeout`).
     GcsLost,
+    /// A task waits for its plan from GCOT ([`crate::global_plan`]).
+    Replanning,
 }
 
 /// The goal the control loop is driving to, tagged with the request that set it; the
@@ -280,6 +284,8 @@ pub struct Shared {
     pub events: Events,
     /// Local replanning episodes (ASE).
     pub ase: AseLog,
+    /// Global replanning (GCOT tasks).
+    pub task: TaskBoard,
 }
 
 impl Shared {
@@ -309,6 +315,7 @@ impl Shared {
             path: PathMailbox::default(),
             events,
             ase: AseLog::default(),
+            task: TaskBoard::default(),
         }
     }
 
