@@ -1209,6 +1209,33 @@ mod tests {
     }
 
     #[test]
+    fn an_exhausted_episode_restores_p0_and_says_so_for_global_replanning() {
+        let Retrying {
+            shared,
+            mut mpc,
+            mut recovery,
+            p0,
+            mut t,
+            ..
+        } = retrying();
+        let verdict = loop {
+            t += 0.1;
+            assert!(t < 600.0, "never exhausted");
+            match recovery.observe(&shared, &still(t), &mut mpc, GOAL) {
+                Verdict::Drive => {}
+                Verdict::Hold => assert_eq!(collect(&mut recovery, &shared), Verdict::Drive),
+                end => break end,
+            }
+        };
+        assert_eq!(verdict, Verdict::Exhausted);
+        let episodes = shared.ase.episodes();
+        assert_eq!(episodes.len(), 1);
+        assert_eq!(episodes[0].end, EpisodeEnd::Exhausted);
+        assert_eq!(shared.params.get(), p0, "P0 restored");
+        assert!(!recovery.active());
+    }
+
+    #[test]
     fn a_retry_after_a_stall_first_reverses_its_distance() {
         let Retrying {
             shared,
