@@ -729,6 +729,85 @@ mod tests {
         (p, rx, first)
     }
 
+    /// The next goal request after `after`, waiting for it (at most 30 s).
+    async fn next_goal_request(shared: &Shared, after: u64) -> (u64, Goal) {
+        let mut nav = shared.nav.subscribe();
+        let request = tokio::time::timeout(
+            std::time::Duration::from_secs(30),
+            nav.wait_for(|r| r.seq > after && matches!(r.kind, NavKind::Goal(_))),
+        )
+        .await
+        .expect("no goal requested")
+        .map(|r| *r)
+        .unwrap();
+        match request.kind {
+            NavKind::Goal(goal) => (request.seq, goal),
+            _ => unreachable!(),
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn the_runner_replans_after_exhaustion_and_yields_to_an_operator_goal() {
+        use serp_llm::loopback::{LoopbackServer, ScriptedResponse};
+        let reply = |steps| serde_json::to_value(plan(steps)).unwrap();
+        let server = LoopbackServer::start(vec![
+            ScriptedResponse::json(200, &reply(vec![step("a", [2.0, 0.0], &[])])),
+            ScriptedResponse::json(200, &reply(vec![step("b", [5.0, 5.0], &[])])),
+        ])
+        .unwrap();
+        let client = GcotClient::new(serp_gcot_api::client::ClientSettings {
+            base_url: server.base_url().trim_end_matches("/v1").to_string(),
+            token: None,
+            timeout: std::time::Duration::from_secs(5),
+            retries: 0,
+            backoff: std::time::Duration::from_millis(10),
+        })
+        .unwrap();
+        let (events, _rx) = Events::new(64);
+        let params = serp_core::params::PlannerParams::default();
+        let shared = Arc::new(Shared::new("r".into(), 0, params, true, events));
+        lock(&shared.status).localised = true;
+        tokio::spawn(run(shared.clone(), Arc::new(client)));
+        let session = loop {
+            match start_task(&shared, "go") {
+                Ok(session) => break session,
+                Err(_) => tokio::time::sleep(std::time::Duration::from_millis(5)).await,
+            }
+        };
+        let (first, goal_a) = next_goal_request(&shared, 0).await;
+        assert_eq!(goal_a, goal(2.0, 0.0));
+        let stuck = Pose::new(1.5, 0.2, 0.0);
+        shared
+            .task
+            .goal_ended(first, GoalEnd::Exhausted { at: stuck });
+        let (second, goal_b) = next_goal_request(&shared, first).await;
+        assert_eq!(goal_b, goal(5.0, 5.0), "the new plan replaces the queue");
+        let requests = server.requests();
+        assert_eq!(requests.len(), 2);
+        assert_eq!(requests[1].body["session"], session.as_str());
+        assert_eq!(
+            requests[1].body["feedback"],
+            serde_json::json!([{"kind": "stuck_at", "position": [1.5, 0.2, 0.0]}])
+        );
+        shared.request(NavKind::Goal(goal(9.0, 9.0)));
+        let seen = shared.nav.subscribe();
+        for _ in 0..3000 {
+            if shared.task.report().state == TaskState::Cancelled {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        }
+        let report = shared.task.report();
+        assert_eq!(report.state, TaskState::Cancelled, "{report:?}");
+        assert_eq!(report.replans, 1);
+        shared.task.goal_ended(second, GoalEnd::Reached);
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        assert!(
+            !seen.has_changed().unwrap(),
+            "a cancelled task requests nothing more"
+        );
+    }
+
     #[test]
     fn a_task_needs_a_runner_an_armed_robot_a_pose_and_an_instruction() {
         let shared = |armed| {
