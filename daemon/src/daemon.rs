@@ -1,6 +1,7 @@
 //! `serpd run`: starts the base, then the tasks — perception receiver, control loop,
-//! navigator, base watcher, operator link, and with `[gcot]` the global planner — and runs until SIGINT/SIGTERM or until a task
-//! that safety depends on ends. On the way out the base gets a stop frame.
+//! navigator, base watcher, operator link, and with `[gcot]` the global planner — and runs
+//! until SIGINT/SIGTERM or until a task that safety depends on ends. On the way out the base
+//! gets a stop frame.
 
 use crate::config::AdvisorKind;
 use crate::config::{BaseConfig, Config, GcotConfig};

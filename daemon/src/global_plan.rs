@@ -2,9 +2,10 @@
 //! (`[gcot]` in the configuration, [`serp_gcot_api::client::GcotClient`]).
 //!
 //! ```text
-//! {"cmd":"task"} ──► hold, ask GCOT (pose, new session) ──► plan: goal queue ──► drive goal 1, 2, …
-//!                          ▲                                                      │
-//!                          └── ASE exhausted: ask again, feedback stuck_at(here) ◄┘  last reached: done
+//! task ──► hold, ask GCOT (pose, new session) ──► plan → goal queue ──► drive goal 1, 2, …
+//!                ▲                                                           │
+//!                └──── ASE exhausted: hold, ask again with stuck_at(here) ◄──┘
+//!                                                         last goal reached: done
 //! ```
 //!
 //! A task is an instruction in plain language. The control socket's `task` command

@@ -253,7 +253,8 @@ impl GcotClient {
                 Attempt::Done(body) => return parse(&body),
                 Attempt::Retry(error, retry_after) if attempts <= self.retries => {
                     let wait = self.wait(attempts, retry_after);
-                    tracing::warn!(%error, retry = attempts, wait_s = wait.as_secs_f64(), "GCOT request retried");
+                    let wait_s = wait.as_secs_f64();
+                    tracing::warn!(%error, retry = attempts, wait_s, "GCOT request retried");
                     std::thread::sleep(wait);
                 }
                 Attempt::Retry(error, _) | Attempt::Fail(error) => return Err(error),

@@ -205,8 +205,9 @@ fn an_error_status_without_the_error_body_keeps_the_body() {
     let server =
         LoopbackServer::start(vec![ScriptedResponse::text(403, "<h1>Forbidden</h1>")]).unwrap();
     let e = client(root(&server), 3).plan(&request()).unwrap_err();
+    let forbidden = |body: &str| body.contains("Forbidden");
     assert!(
-        matches!(&e, ClientError::Status { status: 403, body, attempts: 1 } if body.contains("Forbidden")),
+        matches!(&e, ClientError::Status { status: 403, body, attempts: 1 } if forbidden(body)),
         "{e}"
     );
 }
