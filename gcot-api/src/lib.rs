@@ -5,6 +5,8 @@
 //!   [`ErrorBody`] with an [`ErrorCode`] and the matching HTTP status.
 //! - `GET /healthz`: a [`Health`].
 //!
+//! [`client::GcotClient`] is the daemon's blocking client of both, with retries.
+//!
 //! All positions are metres in the scene graph's frame (right-handed, z up), which the
 //! robot's map frame is registered to. Every type rejects unknown fields, so a typo in a
 //! request is an error rather than a silently ignored option.
@@ -12,6 +14,8 @@
 #![warn(missing_docs)]
 
 use serde::{Deserialize, Serialize};
+
+pub mod client;
 
 /// A point in metres, `[x, y, z]`, z up.
 pub type Point = [f64; 3];
