@@ -34,7 +34,8 @@ const ACTION_VERBS: &[&str] = &[
 /// Splits `instruction` into its sub-tasks, in order.
 ///
 /// A new sub-task starts at a sentence end (`.`, `!`, `?`) or `;`, at "then" (with a
-/// preceding "and" or comma), "after that", "afterwards", "finally", and at "and" or a
+/// preceding "and" or comma), "after that", "afterwards", "finally", "(and) last(ly)",
+/// "when you are done", and at "and" or a
 /// comma followed by an action verb ("go to the kitchen and wash the dishes"). Inside a
 /// reason clause ("since", "because") an "and" without a comma before it does not split,
 /// and a sub-task that
@@ -62,6 +63,15 @@ pub fn decompose(instruction: &str) -> Vec<String> {
             ("then" | "afterwards" | "finally" | "afterward", _) => 1,
             ("and", Some("then" | "afterwards" | "finally" | "afterward")) => 2,
             ("and", Some("after")) if words.get(i + 2).is_some_and(|w| bare(w) == "that") => 3,
+            ("and", Some("last" | "lastly")) => 2,
+            ("lastly", _) => 1,
+            ("last", _) if after_comma || i == 0 => 1,
+            ("when" | "once", Some("you"))
+                if words.get(i + 2).is_some_and(|w| bare(w) == "are")
+                    && words.get(i + 3).is_some_and(|w| bare(w) == "done") =>
+            {
+                4
+            }
             ("and", Some(verb)) if (!in_reason || after_comma) && ACTION_VERBS.contains(&verb) => 1,
             _ => 0,
         };
@@ -133,6 +143,9 @@ pub struct SearchIntent {
     /// Affordances the sub-task needs, e.g. `["wash"]` for "clean the cup": named
     /// directly, or implied by a keyword.
     pub affordances: Vec<String>,
+    /// Ids of the floors the sub-task confines itself to ("on the top floor",
+    /// "downstairs", "the first floor"); empty for anywhere.
+    pub floors: Vec<String>,
 }
 
 impl SearchIntent {
@@ -148,25 +161,37 @@ impl SearchIntent {
         }
     }
 
-    /// Whether the sub-task named nothing the graph has.
+    /// Whether the sub-task named nothing the graph has (a floor alone names nothing to
+    /// go to).
     pub fn is_empty(&self) -> bool {
         self.tags.is_empty() && self.rooms.is_empty() && self.affordances.is_empty()
     }
 }
 
 /// Keywords that imply an affordance: `(keyword, affordance)`. A sub-task word equal to
-/// the keyword (or an inflection of it) asks for the affordance.
-const AFFORDANCE_KEYWORDS: [(&str, &str); 23] = [
+/// the keyword (or an inflection of it) asks for the affordance. "work out" is read as
+/// the one word "workout".
+const AFFORDANCE_KEYWORDS: [(&str, &str); 33] = [
     ("asleep", "sleep"),
     ("bath", "bathe"),
     ("boil", "boil"),
     ("clean", "wash"),
     ("coffee", "boil"),
+    ("cold", "cool"),
     ("cook", "cook"),
     ("dirty", "wash"),
     ("eat", "eat"),
+    ("film", "watch"),
+    ("football", "watch"),
+    ("freeze", "cool"),
+    ("hungry", "eat"),
+    ("laundry", "launder"),
     ("lie", "lie"),
-    ("meal", "cook"),
+    ("match", "watch"),
+    ("meal", "eat"),
+    ("movie", "watch"),
+    ("thirsty", "drink"),
+    ("workout", "exercise"),
     ("nap", "sleep"),
     ("relax", "sit"),
     ("rest", "lie"),
@@ -185,21 +210,20 @@ const AFFORDANCE_KEYWORDS: [(&str, &str); 23] = [
 /// What sub-task `subtask` needs from `graph`.
 ///
 /// Tags and room tags or ids (underscores read as spaces) match when their words appear
-/// consecutively in the sub-task, the last one possibly plural ("cups", "dishes").
+/// consecutively in the sub-task, the last one possibly plural ("cups", "dishes"). A
+/// category word not part of a longer category also names the categories it ends
+/// ("a table" names coffee and dining tables; "the coffee table" only that one).
 /// Affordances match when the graph has them and the sub-task says them (with "-s",
-/// "-es", "-ed", "-ing" endings) or says a keyword that implies them ("tired" → sleep).
+/// "-es", "-ed", "-ing" endings) or says a keyword that implies them ("tired" → sleep);
+/// they are listed in the order the sub-task says them. Floors match by id or tag, or as "top floor"/"upstairs" (the highest), "ground
+/// floor"/"downstairs" (the lowest) and "middle floor"; rooms named then keep to them.
 pub fn search_intent(subtask: &str, graph: &SceneGraph) -> SearchIntent {
-    let words: Vec<String> = subtask
-        .split(|c: char| !c.is_alphanumeric())
-        .filter(|w| !w.is_empty())
-        .map(str::to_lowercase)
-        .collect();
-    let mut intent = SearchIntent::default();
-    for object in graph.objects() {
-        if !intent.tags.contains(&object.tag) && names(&words, &object.tag) {
-            intent.tags.push(object.tag.clone());
-        }
-    }
+    let words = words_of(subtask);
+    let mut intent = SearchIntent {
+        tags: named_tags(&words, graph),
+        ..SearchIntent::default()
+    };
+    intent.floors = named_floors(&words, graph);
     let by_id: Vec<&Node> = graph
         .rooms()
         .filter(|r| names(&words, &r.id.replace('_', " ")))
@@ -207,7 +231,11 @@ pub fn search_intent(subtask: &str, graph: &SceneGraph) -> SearchIntent {
     for room in graph.rooms() {
         // "bedroom_1" names that room, not every bedroom.
         let by_tag = names(&words, &room.tag) && !by_id.iter().any(|r| r.tag == room.tag);
-        if by_id.contains(&room) || by_tag {
+        let on_floor = intent.floors.is_empty()
+            || graph
+                .room_floor(&room.id)
+                .is_ok_and(|f| intent.floors.contains(&f.id));
+        if (by_id.contains(&room) || by_tag) && on_floor {
             intent.rooms.push(room.id.clone());
         }
     }
@@ -219,28 +247,140 @@ pub fn search_intent(subtask: &str, graph: &SceneGraph) -> SearchIntent {
             }
         }
     }
-    for affordance in vocabulary {
-        let said = words.iter().any(|w| inflects(w, affordance));
-        let implied = AFFORDANCE_KEYWORDS
-            .iter()
-            .any(|&(key, a)| a == affordance && words.iter().any(|w| inflects(w, key)));
-        if said || implied {
-            intent.affordances.push(affordance.to_owned());
+    // Words inside a room's or a longer category's name name that, not an action:
+    // "the laundry room" is no laundry to do, "the watering can" nothing to water.
+    let mut named = vec![false; words.len()];
+    let names_of = graph.rooms().map(|r| r.tag.as_str()).chain(
+        graph
+            .objects()
+            .map(|o| o.tag.as_str())
+            .filter(|t| t.contains(' ')),
+    );
+    for name in names_of {
+        let len = name.split_whitespace().count();
+        for at in occurrences(&words, name) {
+            named[at..at + len].iter_mut().for_each(|n| *n = true);
         }
     }
+    let mut said: Vec<(usize, &str)> = Vec::new();
+    for affordance in vocabulary {
+        let at = words.iter().zip(&named).position(|(w, &in_name)| {
+            !in_name
+                && (inflects(w, affordance)
+                    || AFFORDANCE_KEYWORDS
+                        .iter()
+                        .any(|&(key, a)| a == affordance && inflects(w, key)))
+        });
+        if let Some(at) = at {
+            said.push((at, affordance));
+        }
+    }
+    // In the order the sub-task says them: the first is usually its verb.
+    said.sort_by_key(|&(at, _)| at);
+    intent.affordances = said.into_iter().map(|(_, a)| a.to_owned()).collect();
     intent
 }
 
-/// Whether the words of `name` appear consecutively in `words`, the last possibly plural.
-fn names(words: &[String], name: &str) -> bool {
+/// The lower-case words of `text`, "work out" joined into "workout".
+fn words_of(text: &str) -> Vec<String> {
+    let mut words: Vec<String> = Vec::new();
+    for w in text
+        .split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(str::to_lowercase)
+    {
+        if w == "out" && words.last().is_some_and(|l| l == "work") {
+            words.pop();
+            words.push("workout".to_owned());
+        } else {
+            words.push(w);
+        }
+    }
+    words
+}
+
+/// The object categories of `graph` that `words` name, in graph order: whole categories,
+/// and the categories ending in a category word that no longer named category covers.
+fn named_tags(words: &[String], graph: &SceneGraph) -> Vec<String> {
+    let mut tags: Vec<&str> = Vec::new();
+    for object in graph.objects() {
+        if !tags.contains(&object.tag.as_str()) {
+            tags.push(&object.tag);
+        }
+    }
+    // Word positions inside a named category of two or more words.
+    let mut qualified = vec![false; words.len()];
+    for tag in tags.iter().filter(|t| t.contains(' ')) {
+        for at in occurrences(words, tag) {
+            let len = tag.split_whitespace().count();
+            qualified[at..at + len].iter_mut().for_each(|q| *q = true);
+        }
+    }
+    let head_named = |tag: &str| {
+        let head = tag.split_whitespace().last().unwrap_or(tag);
+        words
+            .iter()
+            .zip(&qualified)
+            .any(|(w, &q)| !q && plural_of(w, head))
+    };
+    let free = |tag: &str| {
+        // An occurrence not inside a longer named category ("bowl" in "key bowl").
+        let len = tag.split_whitespace().count();
+        occurrences(words, tag)
+            .into_iter()
+            .any(|at| len > 1 || !qualified[at..at + len].iter().all(|&q| q))
+    };
+    tags.into_iter()
+        .filter(|t| free(t) || head_named(t))
+        .map(str::to_owned)
+        .collect()
+}
+
+/// The floors of `graph` that `words` name (see [`search_intent`]).
+fn named_floors(words: &[String], graph: &SceneGraph) -> Vec<String> {
+    let mut floors: Vec<&Node> = graph.floors().collect();
+    floors.sort_by(|a, b| a.position[2].total_cmp(&b.position[2]));
+    let said = |phrase: &str| !occurrences(words, phrase).is_empty();
+    let pick = |i: usize| floors.get(i).map(|f| f.id.clone());
+    let relative = if floors.len() < 2 {
+        None
+    } else if said("top floor") || said("upstairs") || said("upper floor") {
+        pick(floors.len() - 1)
+    } else if said("ground floor") || said("downstairs") || said("bottom floor") {
+        pick(0)
+    } else if said("middle floor") && floors.len() >= 3 {
+        pick(floors.len() / 2)
+    } else {
+        None
+    };
+    if let Some(f) = relative {
+        return vec![f];
+    }
+    floors
+        .iter()
+        .filter(|f| said(&f.id.replace('_', " ")))
+        .map(|f| f.id.clone())
+        .collect()
+}
+
+/// Where the words of `name` start in `words` (the last one possibly plural).
+fn occurrences(words: &[String], name: &str) -> Vec<usize> {
     let name: Vec<String> = name.split_whitespace().map(str::to_lowercase).collect();
     if name.is_empty() || name.len() > words.len() {
-        return false;
+        return Vec::new();
     }
     let last = name.len() - 1;
     words
         .windows(name.len())
-        .any(|window| window[..last] == name[..last] && plural_of(&window[last], &name[last]))
+        .enumerate()
+        .filter(|(_, w)| w[..last] == name[..last] && plural_of(&w[last], &name[last]))
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// Whether the words of `name` appear consecutively in `words`, the last possibly plural.
+fn names(words: &[String], name: &str) -> bool {
+    !occurrences(words, name).is_empty()
 }
 
 /// Whether `word` is `base` or its plural ("-s", "-es").

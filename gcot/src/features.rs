@@ -44,6 +44,36 @@ pub fn feature_text(graph: &SceneGraph, id: &str) -> Result<String, GraphError> 
     }
 }
 
+/// The short form of node `id`'s attributes that a selection is shown: category and
+/// spatial context only — `id (tag) in room (room tag) on floor; affords …` for an
+/// object, `id (tag) on floor; affords …` for a room. The full [`feature_text`] is what
+/// retrieval embeds; this line keeps the graph tokens of a selection small.
+///
+/// Errors: [`GraphError::UnknownNode`]; floors and the root have no short form and get
+/// their full text.
+pub fn element_line(graph: &SceneGraph, id: &str) -> Result<String, GraphError> {
+    let node = graph
+        .node(id)
+        .ok_or_else(|| GraphError::UnknownNode(id.to_owned()))?;
+    let place = match graph.kind(id) {
+        Some(NodeKind::Object) => {
+            let room = graph.object_room(id)?;
+            format!(
+                "{} in {} on {}",
+                head(node),
+                head(room),
+                graph.room_floor(&room.id)?.id
+            )
+        }
+        Some(NodeKind::Room) => format!("{} on {}", head(node), graph.room_floor(id)?.id),
+        _ => return feature_text(graph, id),
+    };
+    Ok(join_parts(vec![
+        place,
+        list("affords", &strs(&node.affordances)),
+    ]))
+}
+
 fn root_text(graph: &SceneGraph) -> String {
     let floors: Vec<&str> = graph.floors().map(|f| f.id.as_str()).collect();
     join_parts(vec![head(graph.root()), list("floors", &floors)])

@@ -20,6 +20,7 @@
 use std::collections::BTreeSet;
 
 use crate::decompose::MAX_SUBTASKS;
+use crate::features::element_line;
 use crate::graph::SceneGraph;
 use crate::plan::{Visits, assemble};
 use crate::planner::{Account, Limits, PlanFailure, Planned, Scene, ask_plan, model_failure};
@@ -29,7 +30,7 @@ use crate::view::GraphView;
 
 /// How many candidates a sub-task retrieves on its first attempt; each further attempt
 /// retrieves this many more.
-pub const DEFAULT_TOP_K: usize = 4;
+pub const DEFAULT_TOP_K: usize = 3;
 
 /// One sub-task's progress through the iterations.
 #[derive(Default)]
@@ -64,10 +65,14 @@ impl Gcot<'_> {
     ) -> Result<Planned, PlanFailure> {
         let mut account = Account::new(&self.scene, &self.limits);
         let texts = self.decompose(task, &mut account)?;
+        let queries: Vec<String> = texts
+            .iter()
+            .map(|t| self.reasoner.retrieval_query(t, self.scene.graph))
+            .collect();
         let vectors = self
             .scene
             .embedder
-            .embed_batch(&texts.iter().map(String::as_str).collect::<Vec<_>>())
+            .embed_batch(&queries.iter().map(String::as_str).collect::<Vec<_>>())
             .map_err(|e| PlanFailure::Model(format!("embedding the sub-tasks: {e}")))?;
         let mut subtasks: Vec<Subtask> = texts
             .iter()
@@ -178,17 +183,21 @@ impl Gcot<'_> {
             .index
             .retrieve_embedded(vector, k + s.rejected.len(), &ROOMS_AND_OBJECTS)
             .map_err(|e| PlanFailure::Model(format!("retrieval: {e}")))?;
-        Ok(hits
-            .into_iter()
+        let graph = self.scene.graph;
+        hits.into_iter()
             .filter(|h| !s.rejected.contains(&h.id))
             .take(k)
-            .map(|h| Candidate {
-                id: h.id,
-                kind: h.kind,
-                text: h.text,
-                similarity: h.similarity,
+            .map(|h| {
+                let text = element_line(graph, &h.id)
+                    .map_err(|e| PlanFailure::NotPlannable(e.to_string()))?;
+                Ok(Candidate {
+                    id: h.id,
+                    kind: h.kind,
+                    text,
+                    similarity: h.similarity,
+                })
             })
-            .collect())
+            .collect()
     }
 
     /// Plans sub-task `s` over `view` and checks the answer; `None` (with a note) when

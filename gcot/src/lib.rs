@@ -65,7 +65,7 @@ pub mod view;
 pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, search_intent};
 pub use engine::{Engine, EngineSettings};
 pub use error::{FileErrorKind, GraphError, GraphFileError};
-pub use features::feature_text;
+pub use features::{element_line, feature_text};
 pub use gcot::{DEFAULT_TOP_K, Gcot};
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};

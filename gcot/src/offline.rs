@@ -49,11 +49,71 @@ pub struct OfflineReasoner {
 }
 
 /// How well a node serves a goal; higher is better, `None` not at all.
-type Score = Option<u8>;
+type Score = Option<u16>;
 
 /// The score of an object whose category the goal names: above any count of afforded
 /// actions.
-const TAG_MATCH: u8 = u8::MAX;
+const TAG_MATCH: u16 = 1000;
+
+/// Most candidates one selection keeps (the most similar of the best-serving ones): an
+/// answerer names the few it would use, not every match.
+pub const MAX_SELECTED: usize = 2;
+
+/// Words that open a reason clause.
+const REASON_WORDS: [&str; 3] = ["since", "because", "cause"];
+
+/// A goal read as what it asks (its main clause) and why (its reason clause): "find
+/// somewhere to sit because your legs are tired" asks for a seat, not a bed. A node must
+/// serve the main clause; the reason only ranks the nodes that do.
+struct Goal {
+    main: SearchIntent,
+    reason: SearchIntent,
+}
+
+impl Goal {
+    /// Reads `text` against `graph`'s vocabulary.
+    fn read(text: &str, graph: &SceneGraph) -> Self {
+        let words: Vec<&str> = text.split_whitespace().collect();
+        let bare = |w: &str| {
+            w.trim_matches(|c: char| !c.is_alphanumeric())
+                .to_lowercase()
+        };
+        let at = words
+            .iter()
+            .position(|w| REASON_WORDS.contains(&bare(w).as_str()));
+        let (main, reason) = match at {
+            None => (words.join(" "), String::new()),
+            // "since lunch has gone cold, warm up the leftovers": the reason ends at the comma.
+            Some(0) => match words.iter().position(|w| w.ends_with(',')) {
+                Some(comma) => (words[comma + 1..].join(" "), words[..=comma].join(" ")),
+                None => (words.join(" "), String::new()),
+            },
+            Some(i) => (words[..i].join(" "), words[i..].join(" ")),
+        };
+        let main = search_intent(&main, graph);
+        let reason = search_intent(&reason, graph);
+        if main.is_empty() {
+            Self {
+                main: reason,
+                reason: SearchIntent::default(),
+            }
+        } else {
+            Self { main, reason }
+        }
+    }
+
+    /// Whether the goal names nothing the graph knows.
+    fn is_empty(&self) -> bool {
+        self.main.is_empty()
+    }
+
+    /// How well `node` serves the goal: twice its main-clause score plus its reason
+    /// score, or `None` when it does not serve the main clause.
+    fn score(&self, graph: &SceneGraph, node: &Node) -> Score {
+        let main = score(graph, &self.main, node)?;
+        Some(2 * main + score(graph, &self.reason, node).unwrap_or(0))
+    }
+}
 
 impl OfflineReasoner {
     /// A reasoner that ranks rooms with `embedder` and routes through passages at least
@@ -72,12 +132,13 @@ impl OfflineReasoner {
         &self,
         graph: &SceneGraph,
         shown: &[&Node],
-        intent: &SearchIntent,
+        goal: &Goal,
         here: &str,
     ) -> Result<(String, String), String> {
-        let scored: Vec<(u8, &Node)> = shown
+        let intent = &goal.main;
+        let scored: Vec<(u16, &Node)> = shown
             .iter()
-            .filter_map(|n| score(graph, intent, n).map(|s| (s, *n)))
+            .filter_map(|n| goal.score(graph, n).map(|s| (s, *n)))
             .collect();
         let Some(best) = scored.iter().map(|(s, _)| *s).max() else {
             return Err(format!(
@@ -168,24 +229,59 @@ impl Reasoner for OfflineReasoner {
         Ok(Answer::free(parts))
     }
 
+    /// The elements the sub-task's main clause asks for, as the paper's decomposition
+    /// names them ("[bathroom, sink]"): its categories, rooms, the categories of the
+    /// graph that afford its actions, "affords …" and its floors — the words of the
+    /// feature texts — or the sub-task itself when it names none.
+    fn retrieval_query(&self, subtask: &str, graph: &SceneGraph) -> String {
+        let main = Goal::read(subtask, graph).main;
+        if main.is_empty() {
+            return subtask.to_owned();
+        }
+        let mut query = main.tags.clone();
+        query.extend(
+            main.rooms
+                .iter()
+                .filter_map(|r| graph.node(r))
+                .map(|r| r.tag.clone()),
+        );
+        // The categories that afford the action, as a reader who knows the house would
+        // think of them ("put on the match" → television).
+        for object in graph.objects() {
+            let affords = object
+                .affordances
+                .iter()
+                .any(|a| main.affordances.contains(a));
+            if affords && !query.contains(&object.tag) {
+                query.push(object.tag.clone());
+            }
+        }
+        if !main.affordances.is_empty() {
+            query.push(format!("affords {}", main.affordances.join(", ")));
+        }
+        query.extend(main.floors.iter().map(|f| format!("on {f}")));
+        query.join(", ")
+    }
+
     fn select(&self, q: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError> {
-        let intent = search_intent(q.subtask, q.graph);
-        if intent.is_empty() {
+        let goal = Goal::read(q.subtask, q.graph);
+        if goal.is_empty() {
             let top = q.candidates.first().map(|c| c.id.clone());
             return Ok(Answer::free(top.into_iter().collect()));
         }
-        let scored: Vec<(u8, &Candidate)> = q
+        let scored: Vec<(u16, &Candidate)> = q
             .candidates
             .iter()
             .filter_map(|c| {
                 let node = q.graph.node(&c.id)?;
-                score(q.graph, &intent, node).map(|s| (s, c))
+                goal.score(q.graph, node).map(|s| (s, c))
             })
             .collect();
         let best = scored.iter().map(|(s, _)| *s).max();
         let selected = scored
             .iter()
             .filter(|(s, _)| Some(*s) == best)
+            .take(MAX_SELECTED)
             .map(|(_, c)| c.id.clone())
             .collect();
         Ok(Answer::free(selected))
@@ -204,14 +300,14 @@ impl Reasoner for OfflineReasoner {
         };
         let mut visit = Vec::new();
         for part in decompose(q.goal) {
-            let intent = search_intent(&part, q.graph);
-            let (id, room) = if intent.is_empty() {
+            let goal = Goal::read(&part, q.graph);
+            let (id, room) = if goal.is_empty() {
                 match self.most_similar(q.graph, &part, &shown)? {
                     Some(found) => found,
                     None => return Ok(not_plannable(format!("nothing shown fits {part:?}"))),
                 }
             } else {
-                match self.best_target(q.graph, &shown, &intent, &here) {
+                match self.best_target(q.graph, &shown, &goal, &here) {
                     Ok(found) => found,
                     Err(why) => return Ok(not_plannable(format!("{part}: {why}"))),
                 }
@@ -227,7 +323,7 @@ impl Reasoner for OfflineReasoner {
 
     fn explore(&self, q: &ExploreQuestion<'_>) -> Result<Answer<Explore>, ReasonError> {
         let parts = decompose(q.task);
-        let intents: Vec<SearchIntent> = parts.iter().map(|p| search_intent(p, q.graph)).collect();
+        let goals: Vec<Goal> = parts.iter().map(|p| Goal::read(p, q.graph)).collect();
         let shown = shown_targets(q.graph, q.view);
         let expanded: Vec<&Node> = q
             .graph
@@ -238,7 +334,7 @@ impl Reasoner for OfflineReasoner {
                     .is_ok_and(|objs| objs.iter().any(|o| q.view.contains(&o.id)))
             })
             .collect();
-        let serves = |node: &Node| intents.iter().any(|i| score(q.graph, i, node).is_some());
+        let serves = |node: &Node| goals.iter().any(|g| g.score(q.graph, node).is_some());
         for room in &expanded {
             let objects = q.graph.room_objects(&room.id).unwrap_or_default();
             if !objects.iter().any(|o| serves(o)) {
@@ -247,13 +343,12 @@ impl Reasoner for OfflineReasoner {
         }
         let here = q.start_room.unwrap_or_default();
         let explored = |room: &str| q.memory.contains(&expanded_note(room));
-        for (part, intent) in parts.iter().zip(&intents) {
-            let served =
-                !intent.is_empty() && self.best_target(q.graph, &shown, intent, here).is_ok();
-            if served || intent.is_empty() {
+        for (part, goal) in parts.iter().zip(&goals) {
+            let served = !goal.is_empty() && self.best_target(q.graph, &shown, goal, here).is_ok();
+            if served || goal.is_empty() {
                 continue;
             }
-            if let Some(room) = self.room_to_expand(q.graph, part, intent, &explored)? {
+            if let Some(room) = self.room_to_expand(q.graph, part, &goal.main, &explored)? {
                 return Ok(Answer::free(Explore::Expand(room)));
             }
         }
@@ -303,9 +398,10 @@ fn room_of(graph: &SceneGraph, id: &str) -> Option<String> {
     }
 }
 
-/// How well `node` serves `intent`: an object of a named category [`TAG_MATCH`], else
-/// one per named action it affords (objects only within the named rooms, when rooms are
-/// named); a named room 1, only when the goal names no category or action.
+/// How well `node` serves `intent`: [`TAG_MATCH`] for an object of a named category
+/// (when categories are named, only those serve), plus one per named action it affords
+/// (two for the first one said); objects only within the named rooms and floors, when
+/// those are named; a named room 1, only when the goal names no category or action.
 fn score(graph: &SceneGraph, intent: &SearchIntent, node: &Node) -> Score {
     let wants_object = !intent.tags.is_empty() || !intent.affordances.is_empty();
     match graph.kind(&node.id)? {
@@ -314,15 +410,23 @@ fn score(graph: &SceneGraph, intent: &SearchIntent, node: &Node) -> Score {
             if !intent.rooms.is_empty() && !intent.rooms.contains(&room.id) {
                 return None;
             }
-            let afforded = node
+            let floor = graph.room_floor(&room.id).ok()?;
+            if !intent.floors.is_empty() && !intent.floors.contains(&floor.id) {
+                return None;
+            }
+            // The first affordance the goal says is its action ("boil water"): it counts double.
+            let afforded: u16 = intent
                 .affordances
                 .iter()
-                .filter(|a| intent.affordances.contains(a))
-                .count();
-            if intent.tags.contains(&node.tag) {
-                Some(TAG_MATCH)
-            } else {
-                u8::try_from(afforded).ok().filter(|&n| n > 0)
+                .enumerate()
+                .filter(|(_, a)| node.affordances.contains(a))
+                .map(|(i, _)| if i == 0 { 2 } else { 1 })
+                .sum();
+            // A goal that names categories wants one of them ("find the shelf").
+            match (intent.tags.is_empty(), intent.tags.contains(&node.tag)) {
+                (false, false) => None,
+                (false, true) => Some(TAG_MATCH + afforded),
+                (true, _) => Some(afforded).filter(|&s| s > 0),
             }
         }
         NodeKind::Room if !wants_object && intent.rooms.contains(&node.id) => Some(1),

@@ -156,6 +156,14 @@ pub trait Reasoner: Send + Sync {
     /// Splits `task` into its sub-tasks, in order (at least one).
     fn decompose(&self, task: &str) -> Result<Answer<Vec<String>>, ReasonError>;
 
+    /// The text a sub-task's candidates are retrieved with (Retrieve_Element's query):
+    /// the sub-task itself unless the reasoner reads more into it ("warm up the
+    /// leftovers" → also "heat"). No model call; `graph` gives the vocabulary.
+    fn retrieval_query(&self, subtask: &str, graph: &SceneGraph) -> String {
+        let _ = graph;
+        subtask.to_owned()
+    }
+
     /// Ids of the candidates the sub-task needs (a subset of the question's candidates;
     /// may be empty when none fits).
     fn select(&self, question: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError>;
@@ -173,6 +181,9 @@ impl<R: Reasoner + ?Sized> Reasoner for std::sync::Arc<R> {
     }
     fn decompose(&self, task: &str) -> Result<Answer<Vec<String>>, ReasonError> {
         (**self).decompose(task)
+    }
+    fn retrieval_query(&self, subtask: &str, graph: &SceneGraph) -> String {
+        (**self).retrieval_query(subtask, graph)
     }
     fn select(&self, question: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError> {
         (**self).select(question)

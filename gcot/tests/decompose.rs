@@ -10,6 +10,7 @@ fn intent(tags: &[&str], rooms: &[&str], affordances: &[&str]) -> SearchIntent {
         tags: owned(tags),
         rooms: owned(rooms),
         affordances: owned(affordances),
+        floors: Vec::new(),
     }
 }
 
