@@ -123,6 +123,7 @@ impl Bench {
                     self.settings,
                 );
                 let episode = play(&engine, &house.graph, task, method)?;
+                engine.await_refresh();
                 done(&episode);
                 episodes.push(episode);
             }

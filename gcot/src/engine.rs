@@ -2,14 +2,19 @@
 //! index, the reasoner, and one request at a time through them.
 //!
 //! A request first folds its feedback into the long-term graph — all of it or none: a
-//! request naming an unknown node changes nothing — re-embeds only the nodes whose
-//! feature text changed, then plans with GCOT or SayPlan from the room of the robot's
-//! pose. Sessions remember what their earlier requests learnt (the feedback lines), so a
+//! request naming an unknown node changes nothing — drops removed nodes from the
+//! retrieval index, then plans with GCOT or SayPlan from the room of the robot's pose.
+//! The nodes whose feature text the feedback changed (a room with a blocked door, the
+//! neighbours of a removed object) are re-embedded on a thread of their own once the
+//! request is answered, so a replan costs no embedding time (≈ 12 ms a text with
+//! MiniLM); the next request waits for that refresh, so every later plan sees a fully
+//! current index and results do not depend on timing. Sessions remember what their earlier requests learnt (the feedback lines), so a
 //! replan starts with that context. Requests are serialised on the graph's lock: each
 //! plans against one consistent graph.
 
 use std::collections::{BTreeSet, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
 use std::time::Instant;
 
 use serp_embed::TextEmbedder;
@@ -66,7 +71,9 @@ struct State {
 
 /// The engine (module docs).
 pub struct Engine {
-    state: Mutex<State>,
+    state: Arc<Mutex<State>>,
+    /// The re-embedding started by the last request with feedback, if any.
+    refresh: Mutex<Option<JoinHandle<()>>>,
     embedder: Arc<dyn TextEmbedder>,
     reasoner: Arc<dyn Reasoner>,
     counter: TokenCounter,
@@ -100,13 +107,14 @@ impl Engine {
     ) -> Self {
         let full_tokens = counter.view_tokens(&graph, &GraphView::full(&graph));
         Self {
-            state: Mutex::new(State {
+            refresh: Mutex::new(None),
+            state: Arc::new(Mutex::new(State {
                 graph,
                 index,
                 full_tokens,
                 removed: BTreeSet::new(),
                 sessions: VecDeque::new(),
-            }),
+            })),
             embedder,
             reasoner,
             counter,
@@ -137,8 +145,12 @@ impl Engine {
         if request.task.trim().is_empty() {
             return Err(ApiError::new(ErrorCode::BadRequest, "task: empty"));
         }
+        self.await_refresh();
         let mut state = self.lock();
         let updates = self.apply_feedback(&mut state, &request.feedback)?;
+        if !updates.is_empty() {
+            self.start_refresh();
+        }
         let notes = remember(&mut state.sessions, request.session.as_deref(), &updates);
         let start = request
             .pose
@@ -203,10 +215,7 @@ impl Engine {
             })?;
             lines.push(line);
         }
-        state
-            .index
-            .refresh(&graph, self.embedder.as_ref())
-            .map_err(|e| ApiError::new(ErrorCode::Internal, format!("re-embedding: {e}")))?;
+        state.index.retain(&graph);
         state.full_tokens = self.counter.view_tokens(&graph, &GraphView::full(&graph));
         state.graph = graph;
         state.removed = removed;
@@ -292,6 +301,38 @@ impl Engine {
             },
             iterations: planned.iterations,
             latency_ms: started.elapsed().as_secs_f64() * 1e3,
+        }
+    }
+
+    /// Re-embeds the changed feature texts on a thread of its own; it takes the graph's
+    /// lock once the current request lets go of it.
+    fn start_refresh(&self) {
+        let state = Arc::clone(&self.state);
+        let embedder = Arc::clone(&self.embedder);
+        let handle = std::thread::spawn(move || {
+            let mut state = state.lock().unwrap_or_else(PoisonError::into_inner);
+            let state = &mut *state;
+            if let Err(e) = state.index.refresh(&state.graph, embedder.as_ref()) {
+                // The index keeps its vectors; the next feedback tries again.
+                tracing::warn!(error = %e, "re-embedding after feedback failed");
+            }
+        });
+        *self.refresh.lock().unwrap_or_else(PoisonError::into_inner) = Some(handle);
+    }
+
+    /// Waits for the last request's re-embedding, if it is still running (the next
+    /// request does so itself; a bench calls it so that one engine's refresh never runs
+    /// during another's request).
+    pub fn await_refresh(&self) {
+        let pending = self
+            .refresh
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take();
+        if let Some(handle) = pending
+            && handle.join().is_err()
+        {
+            tracing::warn!("the re-embedding thread panicked; the index keeps its vectors");
         }
     }
 

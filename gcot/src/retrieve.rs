@@ -177,6 +177,15 @@ impl RetrievalIndex {
         Ok(stale.len())
     }
 
+    /// Drops the nodes that are no longer in `graph` (an object reported gone), at once and
+    /// without embedding anything; the others keep their vectors until the next
+    /// [`refresh`](Self::refresh). Returns how many were dropped.
+    pub fn retain(&mut self, graph: &SceneGraph) -> usize {
+        let before = self.entries.len();
+        self.entries.retain(|e| graph.node(&e.id).is_some());
+        before - self.entries.len()
+    }
+
     /// The `k` nodes of a kind in `kinds` most similar to `query`, most similar first
     /// (ties in graph order). Fewer than `k` when fewer nodes match; none for `k == 0`.
     ///
