@@ -87,6 +87,73 @@ pub struct Summary {
     pub latency_p95_ms: f64,
 }
 
+/// One house's figures for one method, over all its tasks.
+#[derive(Debug, Clone, Serialize)]
+pub struct HouseRow {
+    /// The house's scene name.
+    pub house: String,
+    /// GCOT or SayPlan.
+    pub method: Method,
+    /// Successful episodes / episodes.
+    pub success_rate: f64,
+    /// 1 − Σ graph tokens / Σ full-graph tokens.
+    pub rgtr: f64,
+    /// Full-graph tokens of the house: the mean reference of its first task's plans.
+    pub full_graph_tokens: u64,
+    /// 95th-percentile request latency, milliseconds.
+    pub latency_p95_ms: f64,
+}
+
+/// Per house and method, in the order houses were run.
+pub fn by_house(episodes: &[Episode], methods: &[Method]) -> Vec<HouseRow> {
+    let mut houses: Vec<&str> = Vec::new();
+    for e in episodes {
+        if !houses.contains(&e.house.as_str()) {
+            houses.push(&e.house);
+        }
+    }
+    let mut rows = Vec::new();
+    for house in houses {
+        for &method in methods {
+            let set: Vec<&Episode> = episodes
+                .iter()
+                .filter(|e| e.house == house && e.method == method)
+                .collect();
+            let Some(first) = set.first() else { continue };
+            let s = summary(method, first.kind, &set);
+            rows.push(HouseRow {
+                house: house.to_owned(),
+                method,
+                success_rate: s.success_rate,
+                rgtr: s.rgtr,
+                full_graph_tokens: first.full_graph_tokens / first.requests.max(1) as u64,
+                latency_p95_ms: s.latency_p95_ms,
+            });
+        }
+    }
+    rows
+}
+
+/// The per-house rows as a markdown table.
+pub fn house_markdown(rows: &[HouseRow]) -> String {
+    let mut out = String::from(
+        "| house | full graph tokens | method | SR | RGTR | latency p95 |\n|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {:.1} % | {:.1} % | {:.1} ms |",
+            r.house,
+            r.full_graph_tokens,
+            method_name(r.method),
+            100.0 * r.success_rate,
+            100.0 * r.rgtr,
+            r.latency_p95_ms
+        );
+    }
+    out
+}
+
 /// What one bench run needs besides the suite.
 pub struct Bench {
     /// Embeds node features and sub-tasks.

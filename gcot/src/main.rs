@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use serp_embed::{HashEmbedder, TextEmbedder};
-use serp_gcot::bench::{Bench, Progress, markdown, summarise};
+use serp_gcot::bench::{Bench, Progress, by_house, house_markdown, markdown, summarise};
 use serp_gcot::service::{ServiceSettings, serve};
 use serp_gcot::suite::load_suite;
 use serp_gcot::{
@@ -189,7 +189,8 @@ fn run_bench(args: BenchArgs) -> Result<(), String> {
         episodes.extend(bench.run_house(house, &mut |e| progress.tick(e))?);
     }
     let summaries = summarise(&episodes, &methods);
-    let table = markdown(&summaries);
+    let houses = by_house(&episodes, &methods);
+    let table = format!("{}\n{}", markdown(&summaries), house_markdown(&houses));
     let header = format!(
         "{} houses, {} episodes; embedder {}, reasoner {}, {}\n\n",
         suite.len(),
@@ -202,7 +203,8 @@ fn run_bench(args: BenchArgs) -> Result<(), String> {
     if let Some(out) = args.out {
         std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
         write(&out.join("bench.md"), &format!("{header}{table}"))?;
-        let json = serde_json::json!({"summaries": summaries, "episodes": episodes});
+        let json =
+            serde_json::json!({"summaries": summaries, "houses": houses, "episodes": episodes});
         write(&out.join("bench.json"), &format!("{json:#}\n"))?;
     }
     Ok(())
