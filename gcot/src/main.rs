@@ -172,8 +172,8 @@ fn run_serve(args: ServeArgs) -> Result<(), String> {
 }
 
 fn run_bench(args: BenchArgs) -> Result<(), String> {
-    let suite = load_suite(&args.suite).map_err(|e| e.to_string())?;
     let (embedder, reasoner) = planning_parts(&args.planning)?;
+    let suite = load_suite(&args.suite).map_err(|e| e.to_string())?;
     let methods = vec![Method::Gcot, Method::Sayplan];
     let bench = Bench {
         embedder,

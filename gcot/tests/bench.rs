@@ -54,15 +54,26 @@ fn check(episodes: &[Episode], summaries: &[Summary]) {
     assert!(episodes.iter().filter(|e| !e.feedback.is_empty()).count() >= 60);
     let gs = find(summaries, Method::Gcot, TaskKind::Searching);
     let gp = find(summaries, Method::Gcot, TaskKind::Planning);
-    assert!(gs.success_rate >= 0.95, "GCOT searching SR {}", gs.success_rate);
-    assert!(gp.success_rate >= 0.90, "GCOT planning SR {}", gp.success_rate);
+    assert!(
+        gs.success_rate >= 0.95,
+        "GCOT searching SR {}",
+        gs.success_rate
+    );
+    assert!(
+        gp.success_rate >= 0.90,
+        "GCOT planning SR {}",
+        gp.success_rate
+    );
     assert!(gs.rgtr >= 0.95, "GCOT searching RGTR {}", gs.rgtr);
     assert!(gp.rgtr >= 0.85, "GCOT planning RGTR {}", gp.rgtr);
     // SayPlan expands whole rooms at every step: far more graph text per plan.
     for kind in [TaskKind::Searching, TaskKind::Planning] {
         let s = find(summaries, Method::Sayplan, kind);
         let g = find(summaries, Method::Gcot, kind);
-        assert!(s.graph_tokens_per_plan > 5.0 * g.graph_tokens_per_plan, "{kind:?}");
+        assert!(
+            s.graph_tokens_per_plan > 5.0 * g.graph_tokens_per_plan,
+            "{kind:?}"
+        );
     }
 }
 
