@@ -1,7 +1,9 @@
 //! Global replanning end to end, in one process: serp-sim (the corridor scenario, AgileX
 //! firmware on loopback UDP CAN, the perception feed), the daemon built from
-//! `config/sim.toml` with a `[gcot]` table, and serp-llm's loopback server scripted as the
-//! GCOT service. Tasks go in through the real control socket.
+//! `config/sim.toml` with a `[gcot]` table, and as the GCOT service either serp-llm's
+//! loopback server scripted with replies, or the real service (serp-gcot's engine with the
+//! offline reasoner behind its axum server) over `gcot/graphs/corridor.json`, the
+//! scenario's first metres. Tasks go in through the real control socket.
 //!
 //! The tests share a lock: each runs a real-time simulator and daemon.
 
@@ -248,4 +250,79 @@ async fn a_failing_service_leaves_the_robot_holding_and_says_why() {
         assert!(refused.is_err(), "the socket still answers");
     })
     .await;
+}
+
+/// The real GCOT service over `gcot/graphs/corridor.json` on 127.0.0.1, on this runtime.
+async fn real_service() -> String {
+    use serp_embed::HashEmbedder;
+    use serp_gcot::service::{ServiceSettings, serve};
+    use serp_gcot::{Encoding, Engine, EngineSettings, OfflineReasoner, TokenCounter, load_json};
+    let graph = load_json(&repo().join("gcot/graphs/corridor.json")).unwrap();
+    let embedder = Arc::new(HashEmbedder::default());
+    let engine = Engine::new(
+        graph,
+        embedder.clone(),
+        Arc::new(OfflineReasoner::new(embedder, Some(0.8))),
+        TokenCounter::new(Encoding::O200kBase),
+        EngineSettings::default(),
+    )
+    .unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let url = format!("http://{}", listener.local_addr().unwrap());
+    tokio::spawn(serve(
+        listener,
+        Arc::new(engine),
+        ServiceSettings::default(),
+        std::future::pending(),
+    ));
+    url
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_task_planned_by_the_real_service_is_driven_to_its_object() {
+    let _one = ONE_AT_A_TIME.lock().await;
+    let url = real_service().await;
+    let dir = tempfile::tempdir().unwrap();
+    let socket = dir.path().join("serpd.sock");
+    let ports = free_ports::<5>();
+    let sim = simulator(&ports);
+    let daemon = Daemon::start(config(&ports, &socket, url, 1))
+        .await
+        .unwrap();
+    let shared = daemon.shared().clone();
+    daemon
+        .run_until(async move {
+            until(&shared, 30.0, |s| s.status().localised).await;
+            ask(
+                &socket,
+                Request::Task {
+                    instruction: "go to the notice board".into(),
+                },
+            )
+            .await;
+            // Through the opening at x = 3 m, the hall's centre, then the board.
+            let goals = [(3.0, 0.0), (4.25, 0.0), (4.6, 0.3)];
+            let seen = until(&shared, 120.0, |s| s.task.report().state == TaskState::Done).await;
+            let mut reached = 0;
+            for (x, y) in &seen {
+                if reached < goals.len()
+                    && (x - goals[reached].0).hypot(y - goals[reached].1) < NEAR
+                {
+                    reached += 1;
+                }
+            }
+            assert_eq!(
+                reached,
+                goals.len(),
+                "each goal in order; poses seen: {seen:?}"
+            );
+            let status = ask(&socket, Request::Status).await;
+            assert_eq!(
+                status["task"]["plan_text"], "[goto(hall[hall]), goto(notice_board[notice board])]",
+                "{status}"
+            );
+        })
+        .await
+        .unwrap();
+    sim.abort();
 }

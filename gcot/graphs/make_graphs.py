@@ -4,6 +4,7 @@
 - home.json: one floor, 7 rooms (kitchen, living room, corridor, bathroom, two bedrooms,
   study), 34 objects, doors 0.8-1.2 m wide;
 - office.json: two floors joined by stairs, 9 rooms;
+- corridor.json: the start of serp-sim's corridor scenario, for the daemon's end-to-end test;
 - hovsg-mini/graph/{floors,rooms,objects}/*.json: a tiny HOV-SG export (y up), one
   floor, three rooms whose footprints touch (no explicit doors).
 
@@ -248,6 +249,25 @@ def office():
     }
 
 
+def corridor():
+    """The first metres of serp-sim's corridor scenario as a scene graph (same frame: the
+    robot starts at (1, 0)): an entry and a hall joined by the full-width opening at
+    x = 3 m, a notice board short of the scenario's first box (x = 6 m)."""
+    boxes = {"entry": (0, -1.2, 3, 1.2), "hall": (3, -1.2, 5.5, 1.2)}
+    objects = {
+        "entry": [("coat_hook", "coat hook", (0.3, 1.1, 1.6), (0.1, 0.2, 0.1), ["hang"])],
+        "hall": [("notice_board", "notice board", (4.6, 0.3, 1.5), (0.05, 0.8, 0.6), ["read"],
+                  "cork board with the fire plan")],
+    }
+    rooms = [room(rid, rid, box, objects=objects[rid]) for rid, box in boxes.items()]
+    return {
+        "scene": "corridor",
+        "root": {"id": "sim_corridor", "tag": "building",
+                 "floors": [floor("corridor_floor", list(boxes.values()), rooms)]},
+        "edges": [door("entry", "hall", (3.0, 0.0, 1.0), 2.4)],
+    }
+
+
 def hovsg_mini(out):
     """A HOV-SG export: y is up, footprints are ground-plane [x, z] points."""
     zero, height = 0.1, 2.6
@@ -318,4 +338,5 @@ def write(path, doc, indent=None):
 if __name__ == "__main__":
     write(HERE / "home.json", home(), indent=1)
     write(HERE / "office.json", office(), indent=1)
+    write(HERE / "corridor.json", corridor(), indent=1)
     hovsg_mini(HERE / "hovsg-mini")
