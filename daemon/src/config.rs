@@ -60,7 +60,7 @@
 //! max_retries = 3
 //!
 //! [gcot]                            # optional: global replanning; absent = no tasks
-//! url = "http://127.0.0.1:8080"     # the GCOT service's root (POST /v1/plan)
+//! url = "http://127.0.0.1:8471"     # the GCOT service's root (POST /v1/plan)
 //! # token_env = "SERP_GCOT_TOKEN"   # environment variable holding its bearer token
 //! timeout_s = 10.0                  # [s] per attempt; the robot holds meanwhile
 //! retries = 2                       # retries on errors worth retrying (5xx, 429, timeouts)

@@ -5,11 +5,12 @@
 //! serpd check [--config PATH]      validate and print the effective configuration
 //! serpd status [--config PATH]     the running daemon's status (JSON)
 //! serpd goal X Y [YAW] [--config PATH]
+//! serpd task "INSTRUCTION" [--config PATH]   plan it with the GCOT service ([gcot]), drive it
 //! serpd params dump [--format parm|json] [--out FILE] [--config PATH]
 //! serpd params load FILE [--config PATH]
 //! ```
 //!
-//! `status`, `goal` and `params` talk to the running daemon over its control socket (the
+//! `status`, `goal`, `task` and `params` talk to the running daemon over its control socket (the
 //! config's `control_socket`); `params dump` falls back to the config's values when no
 //! daemon runs, and says so on stderr.
 //!
@@ -94,6 +95,15 @@ enum Command {
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
     },
+    /// Give the running daemon a task in words; it asks the GCOT service (`[gcot]`) for a
+    /// plan, holding meanwhile, then drives it (the robot must be armed).
+    Task {
+        /// The instruction, e.g. "wash your hands, then go to bed".
+        instruction: String,
+        /// Configuration file (for the control socket's path).
+        #[arg(long, default_value = config::DEFAULT_PATH)]
+        config: PathBuf,
+    },
     /// Dump or load planner parameters.
     Params {
         #[command(subcommand)]
@@ -156,6 +166,14 @@ fn main() -> ExitCode {
         Command::Goal { x, y, yaw, config } => client(&config, |path| async move {
             control_socket::request(&path, &Request::Goal { x, y, yaw }).await?;
             eprintln!("serpd: goal ({x}, {y}) sent");
+            Ok(())
+        }),
+        Command::Task {
+            instruction,
+            config,
+        } => client(&config, |path| async move {
+            let reply = control_socket::request(&path, &Request::Task { instruction }).await?;
+            println!("{reply}");
             Ok(())
         }),
         Command::Params { action } => params(action),
