@@ -102,6 +102,10 @@ impl Gcot<'_> {
     }
 
     /// The sub-tasks of `task`, asking again (with the reason) after an invalid answer.
+    /// No valid decomposition in every try is not plannable (422), like a plan answer that
+    /// stays invalid: the instruction names no goal ("then"), and asking the same request
+    /// again gets the same answer (the offline reasoner is deterministic, models answer at
+    /// temperature 0), so it must not be the retryable model error.
     fn decompose(&self, task: &str, account: &mut Account) -> Result<Vec<String>, PlanFailure> {
         let mut why = String::new();
         for _ in 0..self.limits.max_iterations.max(1) {
@@ -119,7 +123,9 @@ impl Gcot<'_> {
                 Err(e) => why = model_failure(e)?,
             }
         }
-        Err(PlanFailure::Model(format!("no valid decomposition: {why}")))
+        Err(PlanFailure::NotPlannable(format!(
+            "no valid decomposition of the instruction: {why}"
+        )))
     }
 
     /// One attempt at sub-task `s`: retrieve, select, distil, plan, check.
