@@ -13,6 +13,7 @@
 //! plans against one consistent graph.
 
 use std::collections::{BTreeSet, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::Instant;
@@ -78,6 +79,10 @@ pub struct Engine {
     reasoner: Arc<dyn Reasoner>,
     counter: TokenCounter,
     settings: EngineSettings,
+    /// The scene's name, for health (fixed).
+    scene: String,
+    /// Rooms and objects in the graph now, for health without waiting for a plan.
+    nodes: AtomicU64,
 }
 
 impl Engine {
@@ -106,6 +111,8 @@ impl Engine {
         settings: EngineSettings,
     ) -> Self {
         let full_tokens = counter.view_tokens(&graph, &GraphView::full(&graph));
+        let scene = graph.scene().to_owned();
+        let nodes = AtomicU64::new(node_count(&graph));
         Self {
             refresh: Mutex::new(None),
             state: Arc::new(Mutex::new(State {
@@ -119,6 +126,8 @@ impl Engine {
             reasoner,
             counter,
             settings,
+            scene,
+            nodes,
         }
     }
 
@@ -127,13 +136,12 @@ impl Engine {
         self.lock().graph.clone()
     }
 
-    /// What `GET /healthz` reports.
+    /// What `GET /healthz` reports; answers at once, even while a plan holds the graph.
     pub fn health(&self) -> Health {
-        let state = self.lock();
         Health {
             status: "ok".to_owned(),
-            scene: state.graph.scene().to_owned(),
-            nodes: (state.graph.rooms().count() + state.graph.objects().count()) as u64,
+            scene: self.scene.clone(),
+            nodes: self.nodes.load(Ordering::Relaxed),
             embedder: self.embedder.name().to_owned(),
             reasoner: self.reasoner.name(),
         }
@@ -217,6 +225,7 @@ impl Engine {
         }
         state.index.retain(&graph);
         state.full_tokens = self.counter.view_tokens(&graph, &GraphView::full(&graph));
+        self.nodes.store(node_count(&graph), Ordering::Relaxed);
         state.graph = graph;
         state.removed = removed;
         Ok(lines)
@@ -341,6 +350,11 @@ impl Engine {
         // feedback is applied to a copy and swapped in whole.
         self.state.lock().unwrap_or_else(PoisonError::into_inner)
     }
+}
+
+/// Rooms and objects of `graph`.
+fn node_count(graph: &SceneGraph) -> u64 {
+    (graph.rooms().count() + graph.objects().count()) as u64
 }
 
 /// Adds `updates` to session `id`'s context and returns that context (just `updates`

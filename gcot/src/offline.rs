@@ -3,13 +3,15 @@
 //!
 //! It is the service's default and the bench's reference, so that plans, token figures
 //! and success rates are reproducible on any machine. It reads a goal the way
-//! [`search_intent`] does — the object categories, rooms and affordances of the graph
-//! that the words name — and answers:
+//! [`search_intent`] does — the object categories, rooms, floors and affordances of the
+//! graph that the words name — with its main clause and its reason apart ("sit down
+//! because you are tired" wants a seat; the reason only ranks the seats), and answers:
 //!
 //! - **decompose**: [`decompose`]'s split on sequence words;
 //! - **select**: the candidates whose category the goal names, else those affording what
 //!   it asks, kept to the rooms it names; a goal naming only rooms selects those rooms;
-//!   a goal naming nothing the graph knows takes the most similar candidate;
+//!   a goal naming nothing the graph knows selects nothing (it is not plannable: the
+//!   offline reasoner does not guess);
 //! - **plan**: per goal of the question, the matching node of the shown graph with the
 //!   shortest open route from where the robot is (a room, then the object in it), or
 //!   "not plannable" saying what is missing or blocked;
@@ -266,8 +268,8 @@ impl Reasoner for OfflineReasoner {
     fn select(&self, q: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError> {
         let goal = Goal::read(q.subtask, q.graph);
         if goal.is_empty() {
-            let top = q.candidates.first().map(|c| c.id.clone());
-            return Ok(Answer::free(top.into_iter().collect()));
+            // Nothing the graph knows is named: no candidate is chosen by a guess.
+            return Ok(Answer::free(Vec::new()));
         }
         let scored: Vec<(u16, &Candidate)> = q
             .candidates
@@ -301,16 +303,14 @@ impl Reasoner for OfflineReasoner {
         let mut visit = Vec::new();
         for part in decompose(q.goal) {
             let goal = Goal::read(&part, q.graph);
-            let (id, room) = if goal.is_empty() {
-                match self.most_similar(q.graph, &part, &shown)? {
-                    Some(found) => found,
-                    None => return Ok(not_plannable(format!("nothing shown fits {part:?}"))),
-                }
-            } else {
-                match self.best_target(q.graph, &shown, &goal, &here) {
-                    Ok(found) => found,
-                    Err(why) => return Ok(not_plannable(format!("{part}: {why}"))),
-                }
+            if goal.is_empty() {
+                return Ok(not_plannable(format!(
+                    "{part:?} names nothing the graph has"
+                )));
+            }
+            let (id, room) = match self.best_target(q.graph, &shown, &goal, &here) {
+                Ok(found) => found,
+                Err(why) => return Ok(not_plannable(format!("{part}: {why}"))),
             };
             if room != id {
                 visit.push(room.clone());
@@ -353,27 +353,6 @@ impl Reasoner for OfflineReasoner {
             }
         }
         Ok(Answer::free(Explore::Done))
-    }
-}
-
-impl OfflineReasoner {
-    /// For a goal naming nothing the graph knows: the shown room or object whose
-    /// category is most similar to it, and its room.
-    fn most_similar(
-        &self,
-        graph: &SceneGraph,
-        goal: &str,
-        shown: &[&Node],
-    ) -> Result<Option<(String, String)>, ReasonError> {
-        let g = self.vector(goal)?;
-        let mut best: Option<(f32, &Node)> = None;
-        for node in shown {
-            let s = cosine(&g, &self.vector(&node.tag)?);
-            if best.is_none_or(|(b, _)| s > b) {
-                best = Some((s, node));
-            }
-        }
-        Ok(best.and_then(|(_, n)| Some((n.id.clone(), room_of(graph, &n.id)?))))
     }
 }
 
