@@ -15,10 +15,10 @@ use crate::{
     ApiError, ErrorBody, ErrorCode, HEALTH_PATH, Health, PLAN_PATH, PlanRequest, PlanResponse,
 };
 use reqwest::blocking::{Client, RequestBuilder};
-use reqwest::header::{AUTHORIZATION, HeaderValue, RETRY_AFTER};
+use reqwest::header::{AUTHORIZATION, HeaderValue};
 use serde::de::DeserializeOwned;
+use serp_http::{Failure, Reply, exchange};
 use std::fmt;
-use std::sync::Once;
 use std::time::Duration;
 
 /// Longest wait between two attempts, also the cap on a `Retry-After`.
@@ -154,6 +154,22 @@ enum Attempt {
     Fail(ClientError),
 }
 
+impl Attempt {
+    /// An attempt that got no reply: retried unless the request could not be built.
+    fn transport(failure: Failure, attempts: u32) -> Self {
+        let error = ClientError::Transport {
+            message: failure.message,
+            timeout: failure.timeout,
+            attempts,
+        };
+        if failure.retryable {
+            Attempt::Retry(error, None)
+        } else {
+            Attempt::Fail(error)
+        }
+    }
+}
+
 /// A blocking client of one GCOT service.
 pub struct GcotClient {
     http: Client,
@@ -174,20 +190,6 @@ impl fmt::Debug for GcotClient {
     }
 }
 
-/// Installs ring as the process's rustls crypto provider (reqwest is built without one),
-/// unless one is installed already.
-fn install_crypto_provider() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        // rustls deprecates ring's provider for lacking post-quantum key exchange; the
-        // classical suites are fine for these calls and spare the aws-lc C build.
-        #[allow(deprecated)]
-        let provider = rustls::crypto::ring::default_provider();
-        // An error means another provider is installed: that one serves as well.
-        let _ = provider.install_default();
-    });
-}
-
 impl GcotClient {
     /// A client for `settings`; checks the URL scheme, the timeout and the token.
     pub fn new(settings: ClientSettings) -> Result<Self, ClientError> {
@@ -200,27 +202,11 @@ impl GcotClient {
         if settings.timeout.is_zero() {
             return Err(ClientError::Config("timeout is zero".to_string()));
         }
-        let auth = match settings.token.as_deref().filter(|t| !t.is_empty()) {
-            None => None,
-            Some(token) => {
-                let mut value =
-                    HeaderValue::from_str(&format!("Bearer {token}")).map_err(|_| {
-                        ClientError::Config("the token is not a valid header value".to_string())
-                    })?;
-                value.set_sensitive(true);
-                Some(value)
-            }
-        };
-        install_crypto_provider();
-        let builder = Client::builder()
-            .connect_timeout(settings.timeout)
-            .timeout(settings.timeout);
-        // reqwest's blocking builder panics inside an async runtime; building on a thread of
-        // its own lets async code (the daemon's start-up) make clients too.
-        let http = std::thread::spawn(move || builder.build())
-            .join()
-            .map_err(|_| ClientError::Config("the HTTP client set-up panicked".to_string()))?
-            .map_err(|e| ClientError::Config(format!("HTTP client: {e}")))?;
+        let auth = serp_http::bearer(settings.token.as_deref()).map_err(|_| {
+            ClientError::Config("the token is not a valid header value".to_string())
+        })?;
+        let http = serp_http::blocking_client(settings.timeout, settings.timeout)
+            .map_err(ClientError::Config)?;
         Ok(GcotClient {
             http,
             plan_url: format!("{base}{PLAN_PATH}"),
@@ -271,34 +257,21 @@ impl GcotClient {
 
     /// One HTTP attempt, classified.
     fn attempt(&self, mut request: RequestBuilder, attempts: u32) -> Attempt {
-        let transport = |e: reqwest::Error| ClientError::Transport {
-            message: with_causes(&e),
-            timeout: e.is_timeout(),
-            attempts,
-        };
         if let Some(auth) = &self.auth {
             request = request.header(AUTHORIZATION, auth.clone());
         }
-        let response = match request.send() {
-            Ok(r) => r,
-            Err(e) if e.is_builder() => return Attempt::Fail(transport(e)),
-            Err(e) => return Attempt::Retry(transport(e), None),
+        let reply = match exchange(request) {
+            Ok(reply) => reply,
+            Err(failure) => return Attempt::transport(failure, attempts),
         };
-        let status = response.status();
-        let retry_after = response
-            .headers()
-            .get(RETRY_AFTER)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.trim().parse::<u64>().ok())
-            .map(Duration::from_secs);
-        let body = match response.text() {
-            Ok(body) => body,
-            Err(e) => return Attempt::Retry(transport(e), None),
-        };
-        if status.is_success() {
+        let Reply {
+            status,
+            retry_after,
+            body,
+        } = reply;
+        if (200..300).contains(&status) {
             return Attempt::Done(body);
         }
-        let status = status.as_u16();
         let (error, retryable) = match serde_json::from_str::<ErrorBody>(&body) {
             Ok(ErrorBody { error }) => {
                 let retryable = error.code.retryable();
@@ -334,18 +307,6 @@ fn parse<T: DeserializeOwned>(body: &str) -> Result<T, ClientError> {
         message: e.inner().to_string(),
         body: snippet(body),
     })
-}
-
-/// `e` and its causes, `: `-separated (reqwest's own message omits the cause, e.g.
-/// "connection refused").
-fn with_causes(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        text.push_str(&format!(": {c}"));
-        cause = c.source();
-    }
-    text
 }
 
 /// The start of `text`, at most [`SNIPPET_LEN`] bytes, cut at a character boundary.

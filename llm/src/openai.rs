@@ -11,10 +11,10 @@
 use crate::chat::{ChatModel, ChatRequest, Completion, ResponseFormat};
 use crate::error::{LlmError, snippet};
 use crate::wire::{parse_reply, rejects_json_schema, request_body};
-use reqwest::blocking::{Client, Response};
-use reqwest::header::{AUTHORIZATION, HeaderValue, RETRY_AFTER};
+use reqwest::blocking::{Client, RequestBuilder};
+use reqwest::header::{AUTHORIZATION, HeaderValue};
 use serde::{Deserialize, Serialize};
-use std::sync::Once;
+use serp_http::{Failure, Reply, exchange};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -104,6 +104,22 @@ enum Attempt {
     Fail(LlmError),
 }
 
+impl Attempt {
+    /// An attempt that got no reply: retried unless the request could not be built.
+    fn transport(failure: Failure, attempts: u32) -> Self {
+        let error = LlmError::Transport {
+            message: failure.message,
+            timeout: failure.timeout,
+            attempts,
+        };
+        if failure.retryable {
+            Attempt::Retry(error, None)
+        } else {
+            Attempt::Fail(error)
+        }
+    }
+}
+
 /// A blocking client of one OpenAI-compatible server and model. It may be made and dropped
 /// anywhere, but [`ChatModel::complete`] blocks: from async code call it in
 /// `tokio::task::spawn_blocking` (reqwest panics when it blocks a runtime thread).
@@ -130,20 +146,6 @@ impl std::fmt::Debug for OpenAiClient {
     }
 }
 
-/// Installs ring as the process's rustls crypto provider (reqwest is built without one),
-/// unless one is installed already.
-fn install_crypto_provider() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        // rustls deprecates ring's provider for lacking post-quantum key exchange; the
-        // classical suites are fine for these calls and spare the aws-lc C build.
-        #[allow(deprecated)]
-        let provider = rustls::crypto::ring::default_provider();
-        // An error means another provider is installed: that one serves as well.
-        let _ = provider.install_default();
-    });
-}
-
 impl OpenAiClient {
     /// A client for `settings`, with the API key read from the environment variable
     /// `settings.api_key_env`.
@@ -156,27 +158,13 @@ impl OpenAiClient {
     /// header); `settings.api_key_env` is not read.
     pub fn with_api_key(settings: &OpenAiSettings, key: Option<&str>) -> Result<Self, LlmError> {
         let (base, [connect, request, backoff_base, backoff_max]) = settings.check()?;
-        let auth = match key.filter(|k| !k.is_empty()) {
-            None => None,
-            Some(k) => {
-                let mut value = HeaderValue::from_str(&format!("Bearer {k}")).map_err(|_| {
-                    LlmError::Config(format!(
-                        "the API key in {} is not a valid header value",
-                        settings.api_key_env
-                    ))
-                })?;
-                value.set_sensitive(true);
-                Some(value)
-            }
-        };
-        install_crypto_provider();
-        let builder = Client::builder().connect_timeout(connect).timeout(request);
-        // reqwest's blocking builder panics inside an async runtime; building on a thread of
-        // its own lets async code (the daemon's start-up) make clients too.
-        let http = std::thread::spawn(move || builder.build())
-            .join()
-            .map_err(|_| LlmError::Config("the HTTP client set-up panicked".to_string()))?
-            .map_err(|e| LlmError::Config(format!("HTTP client: {e}")))?;
+        let auth = serp_http::bearer(key).map_err(|_| {
+            LlmError::Config(format!(
+                "the API key in {} is not a valid header value",
+                settings.api_key_env
+            ))
+        })?;
+        let http = serp_http::blocking_client(connect, request).map_err(LlmError::Config)?;
         Ok(OpenAiClient {
             http,
             url: format!("{base}/chat/completions"),
@@ -204,15 +192,15 @@ impl OpenAiClient {
     }
 
     /// One HTTP attempt.
-    fn send(&self, request: &ChatRequest, format: ResponseFormat) -> reqwest::Result<Response> {
-        let mut post = self
+    fn post(&self, request: &ChatRequest, format: ResponseFormat) -> RequestBuilder {
+        let post = self
             .http
             .post(&self.url)
             .json(&request_body(&self.model, request, format));
-        if let Some(auth) = &self.auth {
-            post = post.header(AUTHORIZATION, auth.clone());
+        match &self.auth {
+            Some(auth) => post.header(AUTHORIZATION, auth.clone()),
+            None => post,
         }
-        post.send()
     }
 
     /// The wait before retry number `retry` (1-based): the server's `Retry-After` seconds if
@@ -226,55 +214,31 @@ impl OpenAiClient {
 
     /// One HTTP attempt, classified.
     fn attempt(&self, request: &ChatRequest, format: ResponseFormat, attempts: u32) -> Attempt {
-        let transport = |e: reqwest::Error| LlmError::Transport {
-            message: with_causes(&e),
-            timeout: e.is_timeout(),
-            attempts,
+        let reply = match exchange(self.post(request, format)) {
+            Ok(reply) => reply,
+            Err(failure) => return Attempt::transport(failure, attempts),
         };
-        let response = match self.send(request, format) {
-            Ok(r) => r,
-            Err(e) if e.is_builder() => return Attempt::Fail(transport(e)),
-            Err(e) => return Attempt::Retry(transport(e), None),
-        };
-        let status = response.status();
-        let retry_after = response
-            .headers()
-            .get(RETRY_AFTER)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.trim().parse::<u64>().ok())
-            .map(Duration::from_secs);
-        let body = match response.text() {
-            Ok(body) => body,
-            Err(e) => return Attempt::Retry(transport(e), None),
-        };
-        if status.is_success() {
+        let Reply {
+            status,
+            retry_after,
+            body,
+        } = reply;
+        if (200..300).contains(&status) {
             return Attempt::Done(body);
         }
         let error = LlmError::Status {
-            status: status.as_u16(),
+            status,
             body: snippet(&body),
             attempts,
         };
-        if format == ResponseFormat::JsonSchema && rejects_json_schema(status.as_u16(), &body) {
+        if format == ResponseFormat::JsonSchema && rejects_json_schema(status, &body) {
             Attempt::Downgrade(error)
-        } else if status.as_u16() == 429 || status.is_server_error() {
+        } else if status == 429 || (500..600).contains(&status) {
             Attempt::Retry(error, retry_after)
         } else {
             Attempt::Fail(error)
         }
     }
-}
-
-/// `e` and its causes, `: `-separated (reqwest's own message omits the cause, e.g.
-/// "connection refused").
-fn with_causes(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        text.push_str(&format!(": {c}"));
-        cause = c.source();
-    }
-    text
 }
 
 impl ChatModel for OpenAiClient {
