@@ -125,6 +125,21 @@ async fn until(
     seen
 }
 
+/// Asserts that the poses `seen` came within [`NEAR`] of each of `goals`, in order.
+fn assert_reached_in_order(seen: &[(f64, f64)], goals: &[(f64, f64)]) {
+    let mut reached = 0;
+    for (x, y) in seen {
+        if reached < goals.len() && (x - goals[reached].0).hypot(y - goals[reached].1) < NEAR {
+            reached += 1;
+        }
+    }
+    assert_eq!(
+        reached,
+        goals.len(),
+        "each goal in order; poses seen: {seen:?}"
+    );
+}
+
 async fn ask(socket: &Path, request: Request) -> Value {
     control_socket::request(socket, &request).await.unwrap()
 }
@@ -167,17 +182,7 @@ async fn a_task_drives_the_plans_passages_and_targets_in_order() {
         .await;
         let session = started["session"].as_str().unwrap().to_string();
         let seen = until(&shared, 120.0, |s| s.task.report().state == TaskState::Done).await;
-        let mut reached = 0;
-        for (x, y) in &seen {
-            if reached < goals.len() && (x - goals[reached].0).hypot(y - goals[reached].1) < NEAR {
-                reached += 1;
-            }
-        }
-        assert_eq!(
-            reached,
-            goals.len(),
-            "each goal in order; poses seen: {seen:?}"
-        );
+        assert_reached_in_order(&seen, &goals);
         let status = ask(&socket, Request::Status).await;
         let task = &status["task"];
         assert_eq!(task["state"], "done", "{status}");
@@ -303,19 +308,7 @@ async fn a_task_planned_by_the_real_service_is_driven_to_its_object() {
             // Through the opening at x = 3 m, the hall's centre, then the board.
             let goals = [(3.0, 0.0), (4.25, 0.0), (4.6, 0.3)];
             let seen = until(&shared, 120.0, |s| s.task.report().state == TaskState::Done).await;
-            let mut reached = 0;
-            for (x, y) in &seen {
-                if reached < goals.len()
-                    && (x - goals[reached].0).hypot(y - goals[reached].1) < NEAR
-                {
-                    reached += 1;
-                }
-            }
-            assert_eq!(
-                reached,
-                goals.len(),
-                "each goal in order; poses seen: {seen:?}"
-            );
+            assert_reached_in_order(&seen, &goals);
             let status = ask(&socket, Request::Status).await;
             assert_eq!(
                 status["task"]["plan_text"], "[goto(hall[hall]), goto(notice_board[notice board])]",

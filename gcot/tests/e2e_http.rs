@@ -6,12 +6,10 @@
 
 mod common;
 
-use std::io;
-use std::net::SocketAddr;
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::Duration;
 
+use common::Running;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use serde_json::{Value, json};
@@ -19,7 +17,7 @@ use serp_embed::HashEmbedder;
 use serp_gcot::{
     Encoding, Engine, EngineSettings, GraphView, ModelReasoner, OfflineReasoner, PlanHandler,
     ROOMS_AND_OBJECTS, Reasoner, RetrievalIndex, SceneGraph, ServiceSettings, TokenCounter,
-    load_json, serve,
+    load_json,
 };
 use serp_gcot_api::client::{ClientError, ClientSettings, GcotClient};
 use serp_gcot_api::{ErrorCode, Feedback, Method, PlanRequest, PlanResponse, Pose};
@@ -59,60 +57,24 @@ fn offline_engine() -> Engine {
     engine(Arc::new(OfflineReasoner::new(embedder, Some(0.6))))
 }
 
-/// `serve` on its own runtime and thread, on a free port of 127.0.0.1.
-struct Service {
-    address: SocketAddr,
-    stop: Option<tokio::sync::oneshot::Sender<()>>,
-    thread: Option<JoinHandle<io::Result<()>>>,
-}
+/// The service, and clients of it.
+struct Service(Running);
 
 impl Service {
     fn start(handler: Arc<dyn PlanHandler>, settings: ServiceSettings) -> Self {
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()
-            .unwrap();
-        let listener = runtime
-            .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-            .unwrap();
-        let address = listener.local_addr().unwrap();
-        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let thread = std::thread::spawn(move || {
-            let served = runtime.block_on(serve(listener, handler, settings, async {
-                let _ = stopped.await;
-            }));
-            runtime.shutdown_background();
-            served
-        });
-        Self {
-            address,
-            stop: Some(stop),
-            thread: Some(thread),
-        }
+        Self(Running::start(handler, settings))
     }
 
     /// A client of this service with `token` and `retries`.
     fn client(&self, token: Option<&str>, retries: u32) -> GcotClient {
         GcotClient::new(ClientSettings {
-            base_url: format!("http://{}", self.address),
+            base_url: format!("http://{}", self.0.address),
             token: token.map(str::to_owned),
             timeout: Duration::from_secs(20),
             retries,
             backoff: Duration::from_millis(10),
         })
         .unwrap()
-    }
-}
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        if let Some(stop) = self.stop.take() {
-            let _ = stop.send(());
-        }
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
     }
 }
 

@@ -7,16 +7,18 @@
 //! fixed valid plan. Nothing here asserts a duration: the timeouts are provoked by gates
 //! that stay closed until the reply has arrived.
 
-use std::io::{self, Read, Write};
+mod common;
+
+use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::sync::{Arc, Condvar, Mutex};
-use std::thread::JoinHandle;
 use std::time::Duration;
 
+use common::Running;
 use proptest::collection::vec;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
-use serp_gcot::{PlanHandler, ServiceSettings, serve};
+use serp_gcot::{PlanHandler, ServiceSettings};
 use serp_gcot_api::{
     ApiError, ErrorBody, ErrorCode, Feedback, HEALTH_PATH, Health, Method, PLAN_PATH, PlanRequest,
     PlanResponse, PlanStep, Pose, TargetKind, TokenFigures,
@@ -145,62 +147,10 @@ fn answer(request: &PlanRequest) -> PlanResponse {
     }
 }
 
-/// `serve` on its own runtime and thread, on a free port of 127.0.0.1.
-struct Running {
-    address: SocketAddr,
-    stop: Option<tokio::sync::oneshot::Sender<()>>,
-    thread: Option<JoinHandle<io::Result<()>>>,
-}
-
-impl Running {
-    fn start(planner: &Arc<Planner>, settings: ServiceSettings) -> Self {
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()
-            .unwrap();
-        let listener = runtime
-            .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-            .unwrap();
-        let address = listener.local_addr().unwrap();
-        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let handler: Arc<dyn PlanHandler> = planner.clone();
-        let thread = std::thread::spawn(move || {
-            let served = runtime.block_on(serve(listener, handler, settings, async {
-                let _ = stopped.await;
-            }));
-            // A test that failed with its gate closed leaves a planner blocked: do not
-            // wait for it.
-            runtime.shutdown_background();
-            served
-        });
-        Self {
-            address,
-            stop: Some(stop),
-            thread: Some(thread),
-        }
-    }
-
-    /// Asks for a graceful shutdown and waits until `serve` returns.
-    fn stop(mut self) -> io::Result<()> {
-        self.shut_down()
-    }
-
-    fn shut_down(&mut self) -> io::Result<()> {
-        if let Some(stop) = self.stop.take() {
-            let _ = stop.send(());
-        }
-        match self.thread.take() {
-            Some(thread) => thread.join().unwrap(),
-            None => Ok(()),
-        }
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        let _ = self.shut_down();
-    }
+/// The service over `planner`.
+fn running(planner: &Arc<Planner>, settings: ServiceSettings) -> Running {
+    let handler: Arc<dyn PlanHandler> = planner.clone();
+    Running::start(handler, settings)
 }
 
 /// An HTTP reply as it came off the wire.
@@ -330,7 +280,7 @@ fn request() -> PlanRequest {
 
 fn started(settings: ServiceSettings) -> (Arc<Planner>, Running) {
     let planner = Arc::new(Planner::default());
-    let running = Running::start(&planner, settings);
+    let running = running(&planner, settings);
     (planner, running)
 }
 
