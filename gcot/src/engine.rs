@@ -27,11 +27,15 @@ use crate::gcot::{DEFAULT_TOP_K, Gcot};
 use crate::graph::{EdgeState, SceneGraph};
 use crate::plan::{distance, plan_text, room_at};
 use crate::planner::{Limits, PlanFailure, Planned, Scene};
+use crate::query_cache::QueryCache;
 use crate::reason::Reasoner;
 use crate::retrieve::{RetrievalIndex, RetrieveError};
 use crate::sayplan::SayPlan;
 use crate::tokens::TokenCounter;
 use crate::view::GraphView;
+
+/// Texts whose embeddings the engine remembers (sub-task queries, feature texts).
+pub const QUERY_CACHE: usize = 1024;
 
 /// Most sessions remembered; the oldest is forgotten first.
 pub const MAX_SESSIONS: usize = 64;
@@ -101,7 +105,8 @@ impl Engine {
     }
 
     /// An engine over `graph` whose node features `index` already holds, embedded with
-    /// `embedder` (the bench builds one index per house and an engine per episode).
+    /// `embedder` (the bench builds one index per house and an engine per episode). The
+    /// engine embeds through a [`QueryCache`] of [`QUERY_CACHE`] texts.
     pub fn with_index(
         graph: SceneGraph,
         index: RetrievalIndex,
@@ -110,6 +115,7 @@ impl Engine {
         counter: TokenCounter,
         settings: EngineSettings,
     ) -> Self {
+        let embedder: Arc<dyn TextEmbedder> = Arc::new(QueryCache::new(embedder, QUERY_CACHE));
         let full_tokens = counter.view_tokens(&graph, &GraphView::full(&graph));
         let scene = graph.scene().to_owned();
         let nodes = AtomicU64::new(node_count(&graph));

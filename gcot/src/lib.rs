@@ -37,7 +37,8 @@
 //! - [`plan`]: chosen nodes → `goto` steps with the doors on the way, checked against the
 //!   graph, so no plan names an unknown node;
 //! - [`planner`]: what both planners share (scene, limits, token account, result);
-//! - [`engine`]: the long-term graph behind the service: feedback in, plan out.
+//! - [`engine`]: the long-term graph behind the service: feedback in, plan out;
+//! - [`query_cache`]: recent embeddings remembered, so a replan embeds nothing new.
 //!
 //! #![warn(missing_docs)]
 
@@ -53,6 +54,7 @@ pub mod model_reasoner;
 pub mod offline;
 pub mod plan;
 pub mod planner;
+pub mod query_cache;
 pub mod reason;
 pub mod retrieve;
 pub mod route;
@@ -74,6 +76,7 @@ pub use model_reasoner::ModelReasoner;
 pub use offline::OfflineReasoner;
 pub use plan::{Infeasible, Visits, assemble, plan_text, room_at};
 pub use planner::{Account, Limits, PlanFailure, Planned, Scene};
+pub use query_cache::QueryCache;
 pub use reason::{
     Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner,
     SelectQuestion,
