@@ -36,10 +36,14 @@
 //! goal_tolerance = 0.3              # goal reached within this distance [m]
 //! replan_period = 1.0               # [s] global path refresh
 //!
-//! [operator]                        # the ground-station link
-//! link = "udpin:0.0.0.0:14550"      # mavlink connection string
+//! [operator]                        # the ground-station link (README: Security)
+//! link = "udpin:127.0.0.1:14550"    # udpin:ADDRESS|INTERFACE:PORT, udpout:HOST:PORT, serial:PATH:BAUD
 //! system_id = 1
 //! fs_gcs_timeout = 5.0              # [s] GCS heartbeat lost → hold; 0 = off
+//! # signing_key = "/etc/serpd/mavlink.key"  # MAVLink 2 signing (`serpd keys gen`); unset: unsigned
+//! accept_unsigned_kill = true       # with a key: obey unsigned disarm/HOLD (stopping is safe)
+//! # gcs_address = "192.168.1.20"    # udpin: answer only this ground station (IP or IP:PORT)
+//! # origin = [47.3977, 8.5456, 488.0]  # lat [deg], lon [deg], alt [m AMSL] of the world's (0, 0)
 //!
 //! [safety]
 //! arm_at_start = false              # true only for the simulator: start armed
@@ -71,6 +75,8 @@
 //! format = "text"                   # "text" or "json"
 //! ```
 
+use crate::operator::address::{GcsPin, LinkAddress};
+use crate::operator::geo::Origin;
 use serde::{Deserialize, Serialize};
 use serp_core::params::PlannerParams;
 use serp_core::toml_source::{Source, SourceError};
@@ -194,12 +200,25 @@ pub struct ControlConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OperatorConfig {
-    /// MAVLink connection string.
+    /// Where the link listens or sends ([`crate::operator::address`]).
     pub link: String,
     /// Our MAVLink system id.
     pub system_id: u8,
     /// GCS heartbeat lost for this long → hold [s]; 0 switches the failsafe off.
     pub fs_gcs_timeout: f64,
+    /// The MAVLink 2 signing key file (32 bytes, mode 0600); none: an unsigned link.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub signing_key: Option<PathBuf>,
+    /// With a key: obey unsigned (or badly signed) disarm and HOLD, because stopping is the
+    /// safe direction. `false` for sites where an unsigned stop must be refused too.
+    pub accept_unsigned_kill: bool,
+    /// With `udpin`: the only ground station the link accepts (`IP` or `IP:PORT`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gcs_address: Option<String>,
+    /// Latitude [deg], longitude [deg] and altitude [m AMSL] of the world frame's (0, 0), so
+    /// ground stations can show the robot on a map and send goals as latitude/longitude.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub origin: Option<[f64; 3]>,
 }
 
 /// Arming policy.
@@ -376,9 +395,13 @@ impl Default for ControlConfig {
 impl Default for OperatorConfig {
     fn default() -> Self {
         OperatorConfig {
-            link: "udpin:0.0.0.0:14550".into(),
+            link: "udpin:127.0.0.1:14550".into(),
             system_id: 1,
             fs_gcs_timeout: 5.0,
+            signing_key: None,
+            accept_unsigned_kill: true,
+            gcs_address: None,
+            origin: None,
         }
     }
 }
@@ -435,18 +458,47 @@ impl Config {
         positive("perception.range", self.perception.range)?;
         self.check_map()?;
         self.check_control()?;
-        let fs = self.operator.fs_gcs_timeout;
+        self.check_operator()?;
+        self.check_ase()?;
+        self.check_gcot()
+    }
+
+    fn check_operator(&self) -> Result<(), Invalid> {
+        let op = &self.operator;
+        let fs = op.fs_gcs_timeout;
         if !(fs.is_finite() && fs >= 0.0) {
             return Err(invalid(
                 "operator.fs_gcs_timeout",
                 format!("{fs} must be ≥ 0 (0 = off)"),
             ));
         }
-        if self.operator.system_id == 0 {
+        if op.system_id == 0 {
             return Err(invalid("operator.system_id", "0 is the broadcast id"));
         }
-        self.check_ase()?;
-        self.check_gcot()
+        let link = LinkAddress::parse(&op.link).map_err(|e| invalid("operator.link", e))?;
+        if let Some(pin) = &op.gcs_address {
+            GcsPin::parse(pin).map_err(|e| invalid("operator.gcs_address", e))?;
+            if !matches!(link, LinkAddress::UdpIn { .. }) {
+                return Err(invalid(
+                    "operator.gcs_address",
+                    "only a udpin link chooses its ground station",
+                ));
+            }
+        }
+        if let Some(origin) = op.origin {
+            Origin::new(origin).map_err(|e| invalid("operator.origin", e))?;
+        }
+        if op
+            .signing_key
+            .as_deref()
+            .is_some_and(|p| p.as_os_str().is_empty())
+        {
+            return Err(invalid(
+                "operator.signing_key",
+                "must name a file (or be left out)",
+            ));
+        }
+        Ok(())
     }
 
     fn check_gcot(&self) -> Result<(), Invalid> {

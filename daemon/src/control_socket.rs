@@ -6,7 +6,7 @@
 //!
 //! | request | reply |
 //! |---|---|
-//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}, "task":{…}}` |
+//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "operator_link":{…}, "ase":{last episode}, "task":{…}}` |
 //! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}, "ase_history":[episodes]}` |
 //! | `{"cmd":"set_params","values":[["MPC_ETA", 1.5], …]}` | `{"ok":true}` — all or nothing |
 //! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true}` |
@@ -139,6 +139,7 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
             "status": shared.status(),
             "params_version": shared.params.version(),
             "kill_latency_us": shared.kill_latency.summary(),
+            "operator_link": shared.link.summary(),
             "ase": shared.ase.episodes().last(),
             "task": shared.task.report(),
         }),

@@ -10,7 +10,12 @@ use crate::control_socket;
 use crate::events::{Events, Severity};
 use crate::global_plan;
 use crate::navigator::Navigator;
-use crate::operator::{self, Identity, Link, LinkConfig};
+use crate::operator::address::{GcsPin, LinkAddress};
+use crate::operator::authority::Policy;
+use crate::operator::geo::Origin;
+use crate::operator::goals::MapBounds;
+use crate::operator::telemetry::Scales;
+use crate::operator::{self, Identity, Link, LinkConfig, Signing};
 use crate::param_memory::ParamMemory;
 use crate::perception_feed;
 use crate::recovery::{AseParts, BoxedAdvisor};
@@ -27,6 +32,7 @@ use serp_hal::base::{
     Steering,
 };
 use serp_llm::OpenAiClient;
+use serp_mavlink::key_file;
 use std::fmt;
 use std::future::Future;
 use std::sync::Arc;
@@ -125,7 +131,7 @@ impl Daemon {
             config.control.replan_period,
         )
         .map_err(|e| RunError::Setup(format!("map: {e}")))?;
-        let link = Link::open(link_config(&config), shared.clone(), base.clone())
+        let link = Link::open(link_config(&config)?, shared.clone(), base.clone())
             .await
             .map_err(|e| RunError::Io(format!("operator.link {}: {e}", config.operator.link)))?;
         let socket = control_socket::bind(&config.control_socket)
@@ -261,15 +267,46 @@ async fn shutdown_signal() {
     let _ = ctrl_c.await;
 }
 
-fn link_config(config: &Config) -> LinkConfig {
+/// The operator link `[operator]` describes, with its signing key read from its file.
+fn link_config(config: &Config) -> Result<LinkConfig, RunError> {
+    let op = &config.operator;
+    let setup = |key: &str, e: String| RunError::Setup(format!("operator.{key}: {e}"));
     let is_vehicle = matches!(config.base, BaseConfig::Agilex { .. });
-    LinkConfig {
-        address: config.operator.link.clone(),
-        identity: Identity::for_base(config.operator.system_id, is_vehicle),
-        fs_gcs_timeout: config.operator.fs_gcs_timeout,
-        max_speed: config.vehicle.max_speed,
-        tick_period_ms: 1e3 / config.control.rate,
-    }
+    let signing = match &op.signing_key {
+        Some(file) => Some(Signing {
+            key: key_file::load(file).map_err(|e| setup("signing_key", e.to_string()))?,
+            file: file.clone(),
+        }),
+        None => None,
+    };
+    Ok(LinkConfig {
+        address: LinkAddress::parse(&op.link).map_err(|e| setup("link", e))?,
+        gcs_address: op
+            .gcs_address
+            .as_deref()
+            .map(GcsPin::parse)
+            .transpose()
+            .map_err(|e| setup("gcs_address", e))?,
+        identity: Identity::for_base(op.system_id, is_vehicle),
+        fs_gcs_timeout: op.fs_gcs_timeout,
+        scales: Scales {
+            max_speed: config.vehicle.max_speed,
+            tick_period_ms: 1e3 / config.control.rate,
+        },
+        signing,
+        policy: Policy {
+            accept_unsigned_kill: op.accept_unsigned_kill,
+        },
+        origin: op
+            .origin
+            .map(Origin::new)
+            .transpose()
+            .map_err(|e| setup("origin", e))?,
+        map: MapBounds {
+            origin: config.map.origin,
+            size: config.map.size,
+        },
+    })
 }
 
 /// The IL advisor the configuration names.

@@ -8,6 +8,8 @@
 //! serpd task "INSTRUCTION" [--config PATH]   plan it with the GCOT service ([gcot]), drive it
 //! serpd params dump [--format parm|json] [--out FILE] [--config PATH]
 //! serpd params load FILE [--config PATH]
+//! serpd keys gen [--passphrase P] [--file F] [--force]   the operator link's signing key
+//! serpd keys show [--file F]
 //! ```
 //!
 //! `status`, `goal`, `task` and `params` talk to the running daemon over its control socket (the
@@ -42,6 +44,7 @@ use serpd::config::{self, Config, LogFormat};
 use serpd::control_socket::{self, ClientError, Request};
 use serpd::demo;
 use serpd::dump::{self, DumpInfo};
+use serpd::keys_cli::{self, KeysCommand};
 use serpd::memory_cli::{self, MemoryCommand};
 use std::path::Path;
 use std::path::PathBuf;
@@ -117,6 +120,11 @@ enum Command {
         #[command(subcommand)]
         action: MemoryCommand,
     },
+    /// The operator link's MAVLink 2 signing key (`[operator] signing_key`).
+    Keys {
+        #[command(subcommand)]
+        action: KeysCommand,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -178,6 +186,13 @@ fn main() -> ExitCode {
         }),
         Command::Params { action } => params(action),
         Command::Demo(options) => run_demo(options, cli.log_format),
+        Command::Keys { action } => match keys_cli::run(action) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("serpd keys: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Memory { action } => {
             serp_hal::logging::init(cli.log_format == Some(LogFormat::Json));
             match memory_cli::run(action) {

@@ -4,6 +4,7 @@
 
 use crate::events::Events;
 use crate::global_plan::TaskBoard;
+use crate::operator::stats::LinkReport;
 use crate::perception_feed::Feed;
 use crate::recovery::AseLog;
 use crate::safety::Safety;
@@ -286,6 +287,8 @@ pub struct Shared {
     pub ase: AseLog,
     /// Global replanning (GCOT tasks).
     pub task: TaskBoard,
+    /// The operator link's counters, ground station and key.
+    pub link: LinkReport,
 }
 
 impl Shared {
@@ -316,6 +319,7 @@ impl Shared {
             events,
             ase: AseLog::default(),
             task: TaskBoard::default(),
+            link: LinkReport::default(),
         }
     }
 

@@ -171,6 +171,11 @@ impl Verifier {
         }
     }
 
+    /// The key frames are checked against.
+    pub fn key(&self) -> &SecretKey {
+        &self.key
+    }
+
     /// The newest timestamp known here (worth keeping across restarts).
     pub fn newest(&self) -> u64 {
         self.newest

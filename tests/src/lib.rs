@@ -10,6 +10,8 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+pub mod flood;
+pub mod rig;
 pub mod serpd;
 
 /// Path of a workspace binary: `$SERP_<NAME>_BIN` if set (prebuilt, e.g. inside the VM,

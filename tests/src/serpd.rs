@@ -16,6 +16,13 @@ pub struct Setup {
     pub fs_gcs_timeout: f64,
     /// TOML appended to the configuration (e.g. an `[mpc]` table).
     pub extra: String,
+    /// Lines added to the `[operator]` table (e.g. `signing_key = "…"`).
+    pub operator: String,
+    /// serpd listens (`udpin`) on the operator port and the ground station connects to it;
+    /// otherwise serpd sends (`udpout`) to a ground station listening there.
+    pub listen: bool,
+    /// The ground station signs with this key (hex) from its first message.
+    pub gcs_key: Option<String>,
 }
 
 impl Default for Setup {
@@ -25,6 +32,9 @@ impl Default for Setup {
             armed: false,
             fs_gcs_timeout: 0.0,
             extra: String::new(),
+            operator: String::new(),
+            listen: false,
+            gcs_key: None,
         }
     }
 }
@@ -45,8 +55,11 @@ pub struct Sil {
     pub config: PathBuf,
     /// serpd's control socket.
     pub socket: PathBuf,
-    /// Where serpd's operator link sends (`udpout`): the ground station listens here.
+    /// serpd's operator port: where it sends (`udpout`, the ground station listens here), or
+    /// with [`Setup::listen`] where it listens.
     pub operator_port: u16,
+    /// Whether serpd listens on [`Sil::operator_port`].
+    pub listen: bool,
     sim_bus: String,
     feed: String,
 }
@@ -70,6 +83,7 @@ impl Sil {
             config,
             socket,
             operator_port: ports[4],
+            listen: setup.listen,
             sim_bus,
             feed: format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[2], ports[3]),
         }
@@ -93,6 +107,21 @@ impl Sil {
         .arg(repo().join("sim-hil/scenarios/corridor.toml"))
         .args(["--feed", &self.feed]);
         sim
+    }
+
+    /// The running daemon's `status` reply (its control socket).
+    pub fn status(&self) -> serde_json::Value {
+        use std::io::{BufRead, Write};
+        let mut stream =
+            std::os::unix::net::UnixStream::connect(&self.socket).expect("serpd's control socket");
+        stream
+            .write_all(b"{\"cmd\":\"status\"}\n")
+            .expect("status request");
+        let mut line = String::new();
+        std::io::BufReader::new(stream)
+            .read_line(&mut line)
+            .expect("status reply");
+        serde_json::from_str(&line).expect("status JSON")
     }
 
     /// `serpd run` with this run's configuration, stdout discarded.
@@ -124,7 +153,11 @@ fn config_text(setup: &Setup, ports: &[u16], socket: &Path) -> String {
         ),
         (
             "link = \"udpout:127.0.0.1:14550\"",
-            format!("link = \"udpout:127.0.0.1:{}\"", ports[4]),
+            format!(
+                "link = \"{}:127.0.0.1:{}\"",
+                if setup.listen { "udpin" } else { "udpout" },
+                ports[4]
+            ),
         ),
         (
             "control_socket = \"/tmp/serpd-sim.sock\"",
@@ -136,7 +169,10 @@ fn config_text(setup: &Setup, ports: &[u16], socket: &Path) -> String {
         ),
         (
             "fs_gcs_timeout = 5.0",
-            format!("fs_gcs_timeout = {}", setup.fs_gcs_timeout),
+            format!(
+                "fs_gcs_timeout = {}\n{}",
+                setup.fs_gcs_timeout, setup.operator
+            ),
         ),
     ];
     let text = swaps.iter().fold(text, |text, (from, to)| {

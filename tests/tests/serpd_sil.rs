@@ -7,13 +7,11 @@
 //! machine should not run two at once.
 
 use serde_json::{Value, json};
-use serp_tests::serpd::{Setup, Sil};
-use serp_tests::{JsonChild, binary, repo};
+use serp_tests::binary;
+use serp_tests::rig::{ONE_AT_A_TIME, Rig, moving, speed, stays_stopped, x};
+use serp_tests::serpd::Setup;
 use std::process::Command;
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// Hunter 2.0 braking limit [m/s²] (config/sim.toml, vehicle.max_accel).
 const MAX_ACCEL: f64 = 1.0;
@@ -21,139 +19,6 @@ const MAV_CMD_COMPONENT_ARM_DISARM: u32 = 400;
 const MAV_CMD_DO_FLIGHTTERMINATION: u32 = 185;
 const ACCEPTED: i64 = 0;
 const FORCE: f64 = 21196.0;
-
-/// The three processes of one run.
-struct Rig {
-    sim: JsonChild,
-    daemon: std::process::Child,
-    gcs: JsonChild,
-    sil: Sil,
-    /// How long to wait for an answer (COMMAND_ACK, target echo) [s]: longer inside the VM,
-    /// whose CPU is emulated.
-    patience: f64,
-}
-
-impl Rig {
-    fn start(setup: Setup) -> Rig {
-        let sil = Sil::prepare(&setup);
-        let sim = JsonChild::spawn(sil.simulator());
-        let mut gcs = Command::new("python3");
-        gcs.arg(repo().join("tests/gcs/gcs.py"))
-            .arg(sil.operator_port.to_string());
-        let gcs = JsonChild::spawn(gcs);
-        assert!(
-            gcs.wait_for(Duration::from_secs(60), |v| v["ready"] == true)
-                .is_some(),
-            "the pymavlink ground station did not start (pip install -r scripts/requirements-test.txt)"
-        );
-        let daemon = sil.daemon().spawn().expect("spawn serpd");
-        let patience = if setup.bus.is_some() { 5.0 } else { 1.0 };
-        let mut rig = Rig {
-            sim,
-            daemon,
-            gcs,
-            sil,
-            patience,
-        };
-        let hb = rig.ask(json!({"op": "wait_heartbeat", "timeout": 30.0}));
-        assert_eq!(hb["ok"], true, "no heartbeat from serpd: {hb}");
-        rig
-    }
-
-    /// Sends one command to the ground station and returns its reply.
-    fn ask(&mut self, request: Value) -> Value {
-        let op = request["op"].clone();
-        self.gcs.say(&request.to_string());
-        let (_, reply) = self
-            .gcs
-            .wait_for(Duration::from_secs(30), |v| v["reply"] == op)
-            .unwrap_or_else(|| panic!("no reply from the ground station to {request}"));
-        assert!(reply.get("error").is_none(), "{request} → {reply}");
-        reply
-    }
-
-    fn command(&mut self, cmd: u32, p1: f64, p2: f64) -> Value {
-        let timeout = self.patience;
-        self.ask(json!({"op": "command", "cmd": cmd, "p1": p1, "p2": p2, "timeout": timeout}))
-    }
-
-    fn goal(&mut self, x: f64, y: f64) -> bool {
-        // LOCAL_NED: north = x, east = −y.
-        let timeout = self.patience;
-        self.ask(json!({"op": "goal", "x": x, "y": -y, "timeout": timeout}))["echoed"] == true
-    }
-
-    /// Waits for a STATUSTEXT containing `contains`; fails with every text seen so far.
-    /// Long waits are asked in slices shorter than [`Rig::ask`]'s reply timeout.
-    fn expect_text(&mut self, contains: &str, timeout: f64) {
-        let end = Instant::now() + Duration::from_secs_f64(timeout);
-        loop {
-            let left = end.saturating_duration_since(Instant::now()).as_secs_f64();
-            let slice = left.min(20.0);
-            let reply =
-                self.ask(json!({"op": "wait_text", "contains": contains, "timeout": slice}));
-            if reply["found"] == true {
-                return;
-            }
-            assert!(
-                slice < left,
-                "no STATUSTEXT with {contains:?} within {timeout} s: {reply}"
-            );
-        }
-    }
-
-    /// The next ground-truth line satisfying `want` within `limit`.
-    fn truth(&self, limit: f64, want: impl FnMut(&Value) -> bool) -> Option<(Instant, Value)> {
-        self.sim.wait_for(Duration::from_secs_f64(limit), want)
-    }
-
-    /// The most recent ground-truth line (skipping those not read yet).
-    fn latest(&self) -> Value {
-        self.sim.latest().unwrap_or_else(|| self.now())
-    }
-
-    /// The next ground-truth line.
-    fn now(&self) -> Value {
-        self.truth(1.0, |_| true)
-            .expect("the simulator prints ground truth")
-            .1
-    }
-}
-
-impl Drop for Rig {
-    fn drop(&mut self) {
-        let _ = self.daemon.kill();
-        let _ = self.daemon.wait();
-    }
-}
-
-fn x(v: &Value) -> f64 {
-    v["pose"][0].as_f64().unwrap_or(f64::NAN)
-}
-
-fn speed(v: &Value) -> f64 {
-    v["speed"].as_f64().unwrap_or(f64::NAN)
-}
-
-/// Waits until the vehicle moves faster than `v` [m/s]; returns that line.
-fn moving(rig: &Rig, v: f64, limit: f64) -> Value {
-    rig.truth(limit, |s| speed(s) > v)
-        .unwrap_or_else(|| panic!("the vehicle never exceeded {v} m/s: {}", rig.now()))
-        .1
-}
-
-/// Asserts that the vehicle stays where it is for `seconds`.
-fn stays_stopped(rig: &Rig, seconds: f64, why: &str) {
-    let start = rig.now();
-    let end = Instant::now() + Duration::from_secs_f64(seconds);
-    while Instant::now() < end {
-        let s = rig.now();
-        assert!(
-            speed(&s).abs() < 1e-3 && (x(&s) - x(&start)).abs() < 0.02,
-            "{why}: the vehicle moved: {s}"
-        );
-    }
-}
 
 #[test]
 fn parameters_goal_kill_and_explicit_arm() {
@@ -385,7 +250,7 @@ fn hostile_operator_input_is_ignored_and_the_daemon_keeps_running() {
         .unwrap_or(0);
     let sent = rig.ask(json!({"op": "garbage"}));
     assert!(sent["random"].as_u64() > Some(100), "{sent}");
-    rig.expect_text("target refused: not finite", 3.0);
+    rig.expect_text("goal refused: coordinates not finite", 3.0);
     for (name, value) in [("MPC_ETA", f64::NAN), ("MPC_Q_S", -1.0), ("MPC_D_MAX", 1e6)] {
         // As text: JSON has no NaN.
         let set = rig.ask(json!({"op": "set", "name": name, "value": value.to_string()}));
@@ -406,12 +271,6 @@ fn hostile_operator_input_is_ignored_and_the_daemon_keeps_running() {
     );
     assert!(rig.goal(8.0, 0.0), "still takes goals");
     moving(&rig, 0.3, 20.0);
-}
-
-impl Rig {
-    fn sim_pid(&self) -> u32 {
-        self.sim.id()
-    }
 }
 
 fn signal(pid: u32, sig: &str) {
