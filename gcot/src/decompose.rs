@@ -41,8 +41,9 @@ const ACTION_VERBS: &[&str] = &[
 /// and a sub-task that
 /// opens with its reason ("since it is late, go to bed") is not split at its comma.
 /// The marker words are dropped, as are leading fillers ("first", "please"); pieces are
-/// trimmed of spaces and trailing punctuation, empty ones dropped, and the count capped at
-/// [`MAX_SUBTASKS`]. The words themselves keep their case.
+/// trimmed of spaces and trailing punctuation, pieces without a word ([`has_word`]: only
+/// dashes or symbols left) dropped, and the count capped at [`MAX_SUBTASKS`]. The words
+/// themselves keep their case.
 pub fn decompose(instruction: &str) -> Vec<String> {
     let words: Vec<&str> = instruction.split_whitespace().collect();
     let mut pieces: Vec<String> = Vec::new();
@@ -105,7 +106,7 @@ pub fn decompose(instruction: &str) -> Vec<String> {
 }
 
 /// Ends the current sub-task: drops leading fillers and trailing punctuation, keeps it if
-/// anything is left.
+/// a word is left.
 fn flush(pieces: &mut Vec<String>, current: &mut Vec<&str>) {
     let start = current
         .iter()
@@ -113,10 +114,17 @@ fn flush(pieces: &mut Vec<String>, current: &mut Vec<&str>) {
         .unwrap_or(current.len());
     let text = current[start..].join(" ");
     let text = text.trim_end_matches(|c: char| c.is_ascii_punctuation() || c.is_whitespace());
-    if !text.is_empty() {
+    if has_word(text) {
         pieces.push(text.to_owned());
     }
     current.clear();
+}
+
+/// Whether `text` has a word: a letter or a digit, of any script. Text without one
+/// (empty, spaces, punctuation, dashes, emoji) names nothing to plan for, and the
+/// embedders have nothing to embed in it.
+pub fn has_word(text: &str) -> bool {
+    text.chars().any(char::is_alphanumeric)
 }
 
 /// Whether `word` ends a sentence or clause list: a trailing `.`, `!`, `?` or `;`.
@@ -474,6 +482,8 @@ mod tests {
     fn empty_pieces_are_dropped_and_the_count_is_capped() {
         check("", &[]);
         check("  then ,  and then . ", &[]);
+        check("— … 🙂", &[]);
+        check("wash the cup, then — ", &["wash the cup"]);
         check("sit.", &["sit"]);
         let long = "a1 then a2 then a3 then a4 then a5 then a6 then a7 then a8 then a9 then a10";
         let out = decompose(long);

@@ -19,7 +19,7 @@
 
 use std::collections::BTreeSet;
 
-use crate::decompose::MAX_SUBTASKS;
+use crate::decompose::{MAX_SUBTASKS, has_word};
 use crate::features::element_line;
 use crate::graph::SceneGraph;
 use crate::plan::{Visits, assemble};
@@ -113,12 +113,13 @@ impl Gcot<'_> {
             match self.reasoner.decompose(task) {
                 Ok(answer) => {
                     let parts = account.book(0, answer);
-                    if (1..=MAX_SUBTASKS).contains(&parts.len())
-                        && parts.iter().all(|p| !p.trim().is_empty())
-                    {
+                    why = if !(1..=MAX_SUBTASKS).contains(&parts.len()) {
+                        format!("{} sub-tasks", parts.len())
+                    } else if let Some(wordless) = parts.iter().find(|p| !has_word(p)) {
+                        format!("sub-task {wordless:?} has no words")
+                    } else {
                         return Ok(parts);
-                    }
-                    why = format!("{} sub-tasks", parts.len());
+                    };
                 }
                 Err(e) => why = model_failure(e)?,
             }

@@ -64,7 +64,7 @@ pub mod suite;
 pub mod tokens;
 pub mod view;
 
-pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, search_intent};
+pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, has_word, search_intent};
 pub use engine::{Engine, EngineSettings};
 pub use error::{FileErrorKind, GraphError, GraphFileError};
 pub use features::{element_line, feature_text};

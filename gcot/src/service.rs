@@ -39,6 +39,8 @@ use tokio::sync::Semaphore;
 use tokio::task::JoinError;
 use tracing::Instrument;
 
+use crate::decompose::has_word;
+
 /// What the service asks of the planner behind it. Blocking (a plan may take seconds
 /// with a language model): the service calls it on tokio's blocking pool.
 pub trait PlanHandler: Send + Sync + 'static {
@@ -284,8 +286,9 @@ fn body_error(rejection: &BytesRejection, limit: usize) -> ApiError {
     }
 }
 
-/// Parses a plan request, naming the JSON path of whatever is wrong, and refuses an
-/// empty task.
+/// Parses a plan request, naming the JSON path of whatever is wrong, and refuses a task
+/// without a word (empty, spaces, punctuation only): there is nothing to plan, and asking
+/// again would not change that, so it is the client's 400, not a planner's error.
 fn parse_plan_request(body: &[u8]) -> Result<PlanRequest, ApiError> {
     let mut json = serde_json::Deserializer::from_slice(body);
     let request: PlanRequest = serde_path_to_error::deserialize(&mut json).map_err(|error| {
@@ -298,8 +301,11 @@ fn parse_plan_request(body: &[u8]) -> Result<PlanRequest, ApiError> {
     })?;
     json.end()
         .map_err(|error| bad_request(format!("request body: after the request: {error}")))?;
-    if request.task.trim().is_empty() {
-        return Err(bad_request("request body at `task`: the task is empty"));
+    if !has_word(&request.task) {
+        return Err(bad_request(
+            "request body at `task`: the task has no words (it is empty, or only spaces, \
+             punctuation or symbols); say what to do, e.g. \"go to the kitchen\"",
+        ));
     }
     Ok(request)
 }

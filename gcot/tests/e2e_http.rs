@@ -205,6 +205,34 @@ fn an_instruction_without_a_goal_is_not_plannable_and_not_retried() {
     assert!(message.contains("decomposition"), "{message}");
 }
 
+/// Tasks with no word: before the service checked for words, the dash and the emoji
+/// reached the embedder and came back as a retryable 502 `model_error`.
+const WORDLESS_TASKS: [&str; 5] = ["", "   ", "...?!", "— –", "🙂"];
+
+#[test]
+fn a_task_without_words_is_a_bad_request_and_not_retried() {
+    let service = Service::start(Arc::new(offline_engine()), ServiceSettings::default());
+    let client = service.client(None, 3);
+    for task in WORDLESS_TASKS {
+        let (status, code, attempts, message) =
+            service_error(client.plan(&request(task, Some(LIVING_ROOM), None)));
+        assert_eq!(
+            (status, code, attempts),
+            (400, ErrorCode::BadRequest, 1),
+            "{task:?}: {message}"
+        );
+        assert!(
+            message.contains("`task`") && message.contains("no words"),
+            "{message}"
+        );
+    }
+    // A wordless piece of a task with words is dropped, not embedded.
+    let plan = client
+        .plan(&request("wash your hands, then —", Some(LIVING_ROOM), None))
+        .unwrap();
+    assert_eq!(plan.subtasks, ["wash your hands"], "{}", plan.plan_text);
+}
+
 #[test]
 fn a_service_with_a_token_refuses_a_wrong_one_without_retrying() {
     let settings = ServiceSettings {

@@ -10,7 +10,8 @@
 mod common;
 
 use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpStream};
+use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
@@ -19,6 +20,7 @@ use proptest::collection::vec;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use serp_gcot::{PlanHandler, ServiceSettings};
+use serp_gcot_api::client::{ClientError, ClientSettings, GcotClient};
 use serp_gcot_api::{
     ApiError, ErrorBody, ErrorCode, Feedback, HEALTH_PATH, Health, Method, PLAN_PATH, PlanRequest,
     PlanResponse, PlanStep, Pose, TargetKind, TokenFigures,
@@ -443,11 +445,13 @@ fn invalid_bodies_are_refused_naming_what_is_wrong() {
     let missing = bad_request_message(address, r#"{"session":"s"}"#);
     assert!(missing.contains("missing field `task`"), "{missing}");
 
-    let empty = bad_request_message(address, r#"{"task":"  "}"#);
-    assert!(
-        empty.contains("`task`") && empty.contains("empty"),
-        "{empty}"
-    );
+    for wordless in ["", "  ", "?!.", "- , ;", "\\u2014", "🙂 ✓"] {
+        let message = bad_request_message(address, &format!(r#"{{"task":"{wordless}"}}"#));
+        assert!(
+            message.contains("`task`") && message.contains("no words"),
+            "{wordless:?}: {message}"
+        );
+    }
 
     let trailing = bad_request_message(address, r#"{"task":"find"} {}"#);
     assert!(trailing.contains("after the request"), "{trailing}");
@@ -657,4 +661,92 @@ fn random_bodies_always_get_a_json_reply() {
         })
         .unwrap();
     assert_eq!(get(service.address, HEALTH_PATH).status, 200);
+}
+
+/// A TCP forwarder in front of the service that counts the plan requests passing through
+/// it (their request lines), so a test sees how often a client really asked.
+struct CountingProxy {
+    address: SocketAddr,
+    requests: Arc<AtomicUsize>,
+}
+
+impl CountingProxy {
+    /// Forwards every connection to `upstream`, on threads that end with their connection
+    /// (the accepting one with the test process).
+    fn start(upstream: SocketAddr) -> Self {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let address = listener.local_addr().unwrap();
+        let requests = Arc::new(AtomicUsize::new(0));
+        let counter = Arc::clone(&requests);
+        std::thread::spawn(move || {
+            for client in listener.incoming() {
+                let client = client.unwrap();
+                let server = TcpStream::connect(upstream).unwrap();
+                let (reply_from, reply_to) =
+                    (server.try_clone().unwrap(), client.try_clone().unwrap());
+                std::thread::spawn(move || forward(reply_from, reply_to, None));
+                let counter = Arc::clone(&counter);
+                std::thread::spawn(move || forward(client, server, Some(&counter)));
+            }
+        });
+        Self { address, requests }
+    }
+
+    fn requests(&self) -> usize {
+        self.requests.load(Ordering::SeqCst)
+    }
+}
+
+/// Copies `from` to `to` until `from` ends, counting plan request lines into `counter`
+/// before forwarding them.
+fn forward(mut from: TcpStream, mut to: TcpStream, counter: Option<&AtomicUsize>) {
+    let line = format!("POST {PLAN_PATH} HTTP/1.1\r\n").into_bytes();
+    let mut unmatched = Vec::new();
+    let mut buffer = [0; 4096];
+    while let Ok(read @ 1..) = from.read(&mut buffer) {
+        unmatched.extend_from_slice(&buffer[..read]);
+        let found = unmatched.windows(line.len()).filter(|w| *w == line).count();
+        if let Some(counter) = counter {
+            counter.fetch_add(found, Ordering::SeqCst);
+        }
+        // Keep what may be the start of a line split across reads.
+        let keep = unmatched.len().min(line.len() - 1);
+        unmatched.drain(..unmatched.len() - keep);
+        if to.write_all(&buffer[..read]).is_err() {
+            break;
+        }
+    }
+    let _ = to.shutdown(Shutdown::Write);
+}
+
+#[test]
+fn the_daemons_client_asks_once_for_a_task_without_words() {
+    let (planner, service) = started(ServiceSettings::default());
+    let proxy = CountingProxy::start(service.address);
+    let client = GcotClient::new(ClientSettings {
+        base_url: format!("http://{}", proxy.address),
+        token: None,
+        timeout: HANG,
+        retries: 3,
+        backoff: Duration::from_millis(10),
+    })
+    .unwrap();
+    let ask = |task: &str| {
+        let mut sent = request();
+        sent.task = task.into();
+        match client.plan(&sent) {
+            Err(ClientError::Service {
+                error, attempts, ..
+            }) => (error.code, attempts),
+            other => panic!("{task:?}: {other:?}"),
+        }
+    };
+    for (asked, task) in (1..).zip(["", " \t\n ", "?!...", "— ;"]) {
+        assert_eq!(ask(task), (ErrorCode::BadRequest, 1), "{task:?}");
+        assert_eq!(proxy.requests(), asked, "{task:?} was asked again");
+    }
+    assert!(planner.seen().is_empty());
+    // The count sees retries: a model error is asked 1 + 3 times.
+    assert_eq!(ask("fail:model_error"), (ErrorCode::ModelError, 4));
+    assert_eq!(proxy.requests(), 4 + 4);
 }
