@@ -2,8 +2,8 @@
 //!
 //! `POST {base_url}/v1/plan` ([`GcotClient::plan`]) and `GET {base_url}/healthz`
 //! ([`GcotClient::health`]), with a `Bearer` token when one is configured. Transport
-//! errors, timeouts, 429 and 5xx replies (which include every [`ErrorCode::retryable`] code)
-//! are retried up to [`ClientSettings::retries`] times, waiting `backoff · 2ⁿ` (or the
+//! errors, timeouts, 429 and 5xx replies, and every [`ErrorCode::retryable`] code (the 5xx
+//! ones and 408 `request_timeout`) are retried up to [`ClientSettings::retries`] times, waiting `backoff · 2ⁿ` (or the
 //! service's `Retry-After` seconds), at most [`MAX_BACKOFF`]; any other error reply fails at
 //! once and carries the service's [`ApiError`]. The client never panics on what the service
 //! sends, and the token never appears in an error, a log line or debug output.

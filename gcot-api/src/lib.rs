@@ -193,6 +193,9 @@ pub enum ErrorCode {
     Unauthorized,
     /// 404: no such endpoint.
     NotFound,
+    /// 408: the request body did not arrive in full within the service's body timeout
+    /// (the service closes the connection).
+    RequestTimeout,
     /// 413: the body is larger than the service accepts.
     PayloadTooLarge,
     /// 422: feedback names a node or passage the graph does not have.
@@ -215,6 +218,7 @@ impl ErrorCode {
             Self::BadRequest => 400,
             Self::Unauthorized => 401,
             Self::NotFound => 404,
+            Self::RequestTimeout => 408,
             Self::PayloadTooLarge => 413,
             Self::UnknownNode | Self::NotPlannable => 422,
             Self::ModelError => 502,
@@ -223,9 +227,13 @@ impl ErrorCode {
         }
     }
 
-    /// Whether a client may retry the same request and hope for another answer.
+    /// Whether a client may retry the same request and hope for another answer (a body
+    /// that arrived too slowly may arrive in time on a new connection).
     pub fn retryable(self) -> bool {
-        matches!(self, Self::ModelError | Self::Timeout | Self::Internal)
+        matches!(
+            self,
+            Self::RequestTimeout | Self::ModelError | Self::Timeout | Self::Internal
+        )
     }
 }
 
@@ -334,6 +342,8 @@ mod tests {
         );
         assert_eq!(ErrorCode::PayloadTooLarge.status(), 413);
         assert!(ErrorCode::Timeout.retryable() && !ErrorCode::BadRequest.retryable());
+        let slow: ErrorCode = serde_json::from_str(r#""request_timeout""#).unwrap();
+        assert_eq!((slow.status(), slow.retryable()), (408, true));
     }
 
     #[test]
