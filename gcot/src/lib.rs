@@ -38,11 +38,14 @@
 //!   graph, so no plan names an unknown node;
 //! - [`planner`]: what both planners share (scene, limits, token account, result);
 //! - [`engine`]: the long-term graph behind the service: feedback in, plan out;
+//! - [`service`]: the HTTP service over an engine (`POST /v1/plan`, `GET /healthz`), with
+//!   its own accept loop that bounds connections and their time under load;
 //! - [`query_cache`]: recent embeddings remembered, so a replan embeds nothing new.
 //!
 //! #![warn(missing_docs)]
 
 pub mod bench;
+mod connections;
 pub mod decompose;
 pub mod engine;
 pub mod error;
@@ -59,6 +62,7 @@ pub mod reason;
 pub mod retrieve;
 pub mod route;
 pub mod sayplan;
+mod server;
 pub mod service;
 pub mod suite;
 pub mod tokens;

@@ -15,6 +15,23 @@
 //! [`ServiceSettings::plan_timeout`] counted from the moment the request was read (the
 //! wait for a free slot included). A panicking planner costs its request a 500; the
 //! service goes on serving.
+//!
+//! Under load the service protects valid clients from hostile or broken ones (it serves
+//! HTTP/1 on its own accept loop, `server`, over hyper):
+//!
+//! - a new connection must send its first request's headers within
+//!   [`ServiceSettings::header_timeout`] (5 s), and a keep-alive connection its next
+//!   request's headers within [`ServiceSettings::idle_timeout`] (10 s) of its last reply;
+//!   else it is closed without a reply;
+//! - a request body must arrive in full within [`ServiceSettings::body_timeout`] (10 s)
+//!   of its headers; else the reply is 408 `request_timeout` and the connection is closed;
+//! - at most [`ServiceSettings::max_connections`] (256) connections are open. A newcomer
+//!   beyond that closes the connection that has waited longest for headers (a client
+//!   holding a socket with nothing or part of a request sent — slowloris — or an idle
+//!   keep-alive one), so it is neither refused nor queued; connections busy with a request
+//!   are never closed to make room — when all are, the newcomer waits until one is done;
+//! - an accept error (EMFILE/ENFILE: no file descriptor left) does not end the service:
+//!   it waits 100 ms and accepts again, logging at most once a second with a count.
 
 use std::future::Future;
 use std::io;
@@ -25,7 +42,9 @@ use axum::Router;
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, FromRequest, Request, State};
-use axum::http::header::{AUTHORIZATION, CONTENT_LENGTH, CONTENT_TYPE, WWW_AUTHENTICATE};
+use axum::http::header::{
+    AUTHORIZATION, CONNECTION, CONTENT_LENGTH, CONTENT_TYPE, WWW_AUTHENTICATE,
+};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, Uri};
 use axum::middleware::{Next, from_fn, from_fn_with_state};
 use axum::response::Response;
@@ -39,7 +58,9 @@ use tokio::sync::Semaphore;
 use tokio::task::JoinError;
 use tracing::Instrument;
 
+use crate::connections::ConnectionLimits;
 use crate::decompose::has_word;
+use crate::server;
 
 /// What the service asks of the planner behind it. Blocking (a plan may take seconds
 /// with a language model): the service calls it on tokio's blocking pool.
@@ -62,18 +83,39 @@ pub struct ServiceSettings {
     pub plan_timeout: Duration,
     /// Plans run at once; further requests wait (within `plan_timeout`). 0 counts as 1.
     pub max_concurrent: usize,
+    /// The longest a new connection may take, from its accept, to send the complete
+    /// headers of its first request; then it is closed without a reply.
+    pub header_timeout: Duration,
+    /// The longest a request body may take to arrive in full, from the end of its
+    /// headers; then 408 `request_timeout`, and the connection is closed.
+    pub body_timeout: Duration,
+    /// The longest a keep-alive connection may take, from a reply, to send the complete
+    /// headers of its next request; then it is closed without a reply.
+    pub idle_timeout: Duration,
+    /// Connections open at once. When a new one would exceed this, the open connection
+    /// that has waited longest for a request's headers is closed; busy ones never are.
+    /// 0 counts as 1.
+    pub max_connections: usize,
 }
 
 impl Default for ServiceSettings {
     /// No token, 64 KiB bodies (a request with a long feedback list is a few KiB), 30 s
     /// per plan (a few model calls with retries), 2 plans at once (one per CPU core of a
-    /// companion computer; the planners are CPU-bound between model calls).
+    /// companion computer; the planners are CPU-bound between model calls); 5 s for
+    /// headers and 10 s for a body (a client sends both at once: a few KiB even over a
+    /// poor wireless link), 10 s idle (the daemon asks seldom; a new connection costs one
+    /// handshake), 256 connections (a few file descriptors and at most a read buffer
+    /// each, far under the usual limit of 1024 descriptors a process).
     fn default() -> Self {
         Self {
             token: None,
             max_body_bytes: 64 * 1024,
             plan_timeout: Duration::from_secs(30),
             max_concurrent: 2,
+            header_timeout: Duration::from_secs(5),
+            body_timeout: Duration::from_secs(10),
+            idle_timeout: Duration::from_secs(10),
+            max_connections: 256,
         }
     }
 }
@@ -87,6 +129,10 @@ impl std::fmt::Debug for ServiceSettings {
             .field("max_body_bytes", &self.max_body_bytes)
             .field("plan_timeout", &self.plan_timeout)
             .field("max_concurrent", &self.max_concurrent)
+            .field("header_timeout", &self.header_timeout)
+            .field("body_timeout", &self.body_timeout)
+            .field("idle_timeout", &self.idle_timeout)
+            .field("max_connections", &self.max_connections)
             .finish()
     }
 }
@@ -99,6 +145,7 @@ struct Service {
     slots: Arc<Semaphore>,
     plan_timeout: Duration,
     max_body_bytes: usize,
+    body_timeout: Duration,
 }
 
 /// The service's routes: `POST /v1/plan`, `GET /healthz`, JSON 404 and 405 replies, the
@@ -109,6 +156,7 @@ pub fn router(handler: Arc<dyn PlanHandler>, settings: ServiceSettings) -> Route
         slots: Arc::new(Semaphore::new(settings.max_concurrent.max(1))),
         plan_timeout: settings.plan_timeout,
         max_body_bytes: settings.max_body_bytes,
+        body_timeout: settings.body_timeout,
     };
     let plan_route = post(plan_endpoint);
     let plan_route = match settings.token {
@@ -127,8 +175,9 @@ pub fn router(handler: Arc<dyn PlanHandler>, settings: ServiceSettings) -> Route
         .with_state(service)
 }
 
-/// Serves [`router`] on `listener` until `shutdown` completes, then stops accepting and
-/// waits for the requests in flight to be answered.
+/// Serves [`router`] on `listener` under the connection limits of `settings` (see the
+/// module doc) until `shutdown` completes, then stops accepting, waits for the requests in
+/// flight to be answered and closes the idle connections.
 pub async fn serve(
     listener: tokio::net::TcpListener,
     handler: Arc<dyn PlanHandler>,
@@ -136,17 +185,28 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> io::Result<()> {
     tracing::info!(address = %listener.local_addr()?, settings = ?settings, "GCOT service listening");
-    axum::serve(listener, router(handler, settings))
-        .with_graceful_shutdown(shutdown)
-        .await?;
+    let limits = ConnectionLimits {
+        header_timeout: settings.header_timeout,
+        idle_timeout: settings.idle_timeout,
+        max_connections: settings.max_connections,
+    };
+    server::run(listener, router(handler, settings), limits, shutdown).await;
     tracing::info!("GCOT service stopped");
     Ok(())
 }
 
-/// `POST /v1/plan`.
+/// `POST /v1/plan`. A body that came too slowly closes the connection after the 408: what
+/// is left of it would otherwise be read as the next request.
 async fn plan_endpoint(State(service): State<Service>, request: Request) -> Response {
     match plan(&service, request).await {
         Ok(response) => json_reply(StatusCode::OK, &response),
+        Err(error) if error.code == ErrorCode::RequestTimeout => {
+            let mut reply = error_reply(error);
+            reply
+                .headers_mut()
+                .insert(CONNECTION, HeaderValue::from_static("close"));
+            reply
+        }
         Err(error) => error_reply(error),
     }
 }
@@ -155,8 +215,9 @@ async fn plan_endpoint(State(service): State<Service>, request: Request) -> Resp
 async fn plan(service: &Service, request: Request) -> Result<PlanResponse, ApiError> {
     require_json(request.headers())?;
     require_declared_length(request.headers(), service.max_body_bytes)?;
-    let body = Bytes::from_request(request, &())
+    let body = tokio::time::timeout(service.body_timeout, Bytes::from_request(request, &()))
         .await
+        .map_err(|_| body_timeout(service.body_timeout))?
         .map_err(|rejection| body_error(&rejection, service.max_body_bytes))?;
     let request = parse_plan_request(&body)?;
     let handler = Arc::clone(&service.handler);
@@ -271,6 +332,17 @@ fn too_large(limit: usize) -> ApiError {
     ApiError::new(
         ErrorCode::PayloadTooLarge,
         format!("the request body is larger than {limit} bytes"),
+    )
+}
+
+/// The 408 error for a body that did not arrive within `limit`.
+fn body_timeout(limit: Duration) -> ApiError {
+    ApiError::new(
+        ErrorCode::RequestTimeout,
+        format!(
+            "the request body did not arrive within {:.1} s",
+            limit.as_secs_f64()
+        ),
     )
 }
 

@@ -16,18 +16,16 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use common::Running;
+use common::wire::{HANG, Reply, exchange, read_head, read_to_close};
 use proptest::collection::vec;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use serp_gcot::{PlanHandler, ServiceSettings};
 use serp_gcot_api::client::{ClientError, ClientSettings, GcotClient};
 use serp_gcot_api::{
-    ApiError, ErrorBody, ErrorCode, Feedback, HEALTH_PATH, Health, Method, PLAN_PATH, PlanRequest,
+    ApiError, ErrorCode, Feedback, HEALTH_PATH, Health, Method, PLAN_PATH, PlanRequest,
     PlanResponse, PlanStep, Pose, TargetKind, TokenFigures,
 };
-
-/// How long a test waits for anything before it calls the service hung.
-const HANG: Duration = Duration::from_secs(30);
 
 /// What the gated planner has seen.
 #[derive(Default)]
@@ -153,91 +151,6 @@ fn answer(request: &PlanRequest) -> PlanResponse {
 fn running(planner: &Arc<Planner>, settings: ServiceSettings) -> Running {
     let handler: Arc<dyn PlanHandler> = planner.clone();
     Running::start(handler, settings)
-}
-
-/// An HTTP reply as it came off the wire.
-#[derive(Debug)]
-struct Reply {
-    status: u16,
-    headers: Vec<(String, String)>,
-    body: Vec<u8>,
-}
-
-impl Reply {
-    fn header(&self, name: &str) -> Option<&str> {
-        self.headers
-            .iter()
-            .find(|(key, _)| key.eq_ignore_ascii_case(name))
-            .map(|(_, value)| value.as_str())
-    }
-
-    /// The body as an error reply; panics unless it is one, served as JSON.
-    fn error(&self) -> ApiError {
-        assert_eq!(
-            self.header("content-type"),
-            Some("application/json"),
-            "{self:?}"
-        );
-        let body: ErrorBody = serde_json::from_slice(&self.body)
-            .unwrap_or_else(|e| panic!("not an ErrorBody ({e}): {self:?}"));
-        body.error
-    }
-
-    fn plan(&self) -> PlanResponse {
-        assert_eq!(self.status, 200, "{self:?}");
-        assert_eq!(self.header("content-type"), Some("application/json"));
-        serde_json::from_slice(&self.body).unwrap()
-    }
-}
-
-/// Sends `head` (request line and headers, no blank line) and `body` on a new
-/// connection, and reads the reply until the server closes it.
-fn exchange(address: SocketAddr, head: &str, body: &[u8]) -> Reply {
-    let mut stream = TcpStream::connect(address).unwrap();
-    stream.set_read_timeout(Some(HANG)).unwrap();
-    let mut request =
-        format!("{head}\r\nHost: {address}\r\nConnection: close\r\n\r\n").into_bytes();
-    request.extend_from_slice(body);
-    stream.write_all(&request).unwrap();
-    let mut raw = Vec::new();
-    stream.read_to_end(&mut raw).unwrap();
-    parse_reply(&raw)
-}
-
-fn parse_reply(raw: &[u8]) -> Reply {
-    let split = raw
-        .windows(4)
-        .position(|window| window == b"\r\n\r\n")
-        .unwrap_or_else(|| panic!("no end of headers in {:?}", String::from_utf8_lossy(raw)));
-    let head = std::str::from_utf8(&raw[..split]).unwrap();
-    let mut lines = head.split("\r\n");
-    let status = lines
-        .next()
-        .unwrap()
-        .split(' ')
-        .nth(1)
-        .unwrap()
-        .parse()
-        .unwrap();
-    let headers: Vec<(String, String)> = lines
-        .map(|line| {
-            let (name, value) = line.split_once(':').unwrap();
-            (name.trim().to_string(), value.trim().to_string())
-        })
-        .collect();
-    let reply = Reply {
-        status,
-        headers,
-        body: raw[split + 4..].to_vec(),
-    };
-    if let Some(length) = reply.header("content-length") {
-        assert_eq!(
-            length.parse::<usize>().unwrap(),
-            reply.body.len(),
-            "{reply:?}"
-        );
-    }
-    reply
 }
 
 /// `POST /v1/plan` with a JSON body and these extra header lines.
@@ -575,6 +488,7 @@ fn the_planners_errors_answer_with_their_codes_statuses() {
         ErrorCode::BadRequest,
         ErrorCode::Unauthorized,
         ErrorCode::NotFound,
+        ErrorCode::RequestTimeout,
         ErrorCode::PayloadTooLarge,
         ErrorCode::UnknownNode,
         ErrorCode::NotPlannable,
@@ -591,17 +505,28 @@ fn the_planners_errors_answer_with_their_codes_statuses() {
     }
 }
 
+/// `count` plan requests that wait in the planner until its gate opens, each on a thread
+/// of its own, once `entered` of them are in the planner.
+fn gated(
+    planner: &Planner,
+    address: SocketAddr,
+    count: usize,
+    entered: usize,
+) -> Vec<std::thread::JoinHandle<Reply>> {
+    let clients = (0..count)
+        .map(|_| std::thread::spawn(move || post_task(address, "wait")))
+        .collect();
+    planner.await_entered(entered);
+    clients
+}
+
 #[test]
 fn requests_beyond_max_concurrent_wait_for_a_slot() {
     let (planner, service) = started(ServiceSettings {
         max_concurrent: 2,
         ..ServiceSettings::default()
     });
-    let address = service.address;
-    let clients: Vec<_> = (0..5)
-        .map(|_| std::thread::spawn(move || post_task(address, "wait")))
-        .collect();
-    planner.await_entered(2);
+    let clients = gated(&planner, service.address, 5, 2);
     assert!(
         clients.iter().all(|client| !client.is_finished()),
         "a request was answered while every plan was gated"
@@ -613,6 +538,82 @@ fn requests_beyond_max_concurrent_wait_for_a_slot() {
     }
     assert_eq!(planner.peak(), 2);
     assert_eq!(planner.seen().len(), 5);
+}
+
+#[test]
+fn connections_busy_with_a_request_are_never_evicted() {
+    let (planner, service) = started(ServiceSettings {
+        max_connections: 4,
+        // A slot for the request whose body comes late, besides the two gated plans.
+        max_concurrent: 3,
+        ..ServiceSettings::default()
+    });
+    let address = service.address;
+    let planning = gated(&planner, address, 2, 2);
+    // Headers complete, the service reading the body (it said "100 Continue"), half of
+    // which is sent.
+    let body = br#"{"task":"find the cup"}"#;
+    let mut reading = TcpStream::connect(address).unwrap();
+    reading.set_read_timeout(Some(HANG)).unwrap();
+    let head = format!(
+        "POST {PLAN_PATH} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\n\
+         Content-Type: application/json\r\nContent-Length: {}\r\n\
+         Expect: 100-continue\r\n\r\n",
+        body.len()
+    );
+    reading.write_all(head.as_bytes()).unwrap();
+    let continued = read_head(&mut reading);
+    assert!(continued.starts_with(b"HTTP/1.1 100"), "{continued:?}");
+    reading.write_all(&body[..5]).unwrap();
+    // Ten times the cap of connections that send nothing: each one that comes evicts one
+    // of those before it, never a busy one.
+    let held: Vec<TcpStream> = (0..40)
+        .map(|_| TcpStream::connect(address).unwrap())
+        .collect();
+    assert_eq!(get(address, HEALTH_PATH).status, 200);
+
+    reading.write_all(&body[5..]).unwrap();
+    assert_eq!(
+        read_to_close(&mut reading).plan().subtasks,
+        ["find the cup"]
+    );
+    planner.open_gate();
+    for client in planning {
+        assert_eq!(client.join().unwrap().status, 200);
+    }
+    drop(held);
+}
+
+#[test]
+fn when_every_connection_is_busy_a_newcomer_waits_for_one() {
+    let (planner, service) = started(ServiceSettings {
+        max_connections: 2,
+        ..ServiceSettings::default()
+    });
+    let address = service.address;
+    let planning = gated(&planner, address, 2, 2);
+    let mut newcomer = TcpStream::connect(address).unwrap();
+    let request =
+        format!("GET {HEALTH_PATH} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\n\r\n");
+    newcomer.write_all(request.as_bytes()).unwrap();
+    // Health needs no plan slot: admitted, it would be answered at once.
+    newcomer
+        .set_read_timeout(Some(Duration::from_millis(300)))
+        .unwrap();
+    let early = newcomer.read(&mut [0; 64]);
+    assert!(
+        early.as_ref().is_err_and(|e| matches!(
+            e.kind(),
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+        )),
+        "answered or closed while every connection was busy: {early:?}"
+    );
+    planner.open_gate();
+    newcomer.set_read_timeout(Some(HANG)).unwrap();
+    assert_eq!(read_to_close(&mut newcomer).status, 200);
+    for client in planning {
+        assert_eq!(client.join().unwrap().status, 200);
+    }
 }
 
 #[test]

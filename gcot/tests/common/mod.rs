@@ -5,6 +5,8 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod wire;
+
 /// Path of a file or directory under `gcot/graphs/`.
 pub fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
