@@ -9,9 +9,11 @@
 //! Both use the offline reasoner unless `--model` names a chat model on an
 //! OpenAI-compatible server, and the hashing embedder unless `--embedder minilm`.
 
+use std::fmt;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -41,6 +43,15 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Serve POST /v1/plan and GET /healthz.
+    ///
+    /// Under load: a new connection must send complete request headers within
+    /// --header-timeout-s, a keep-alive one its next request's within --idle-timeout-s of
+    /// its last reply, else it is closed; a request body must arrive within
+    /// --body-timeout-s of its headers, else 408 `request_timeout` and the connection is
+    /// closed. At most --max-connections are open: a newcomer beyond that closes the
+    /// connection that has waited longest for headers (never one busy with a request; when
+    /// all are busy it waits for one). Accept errors (no file descriptor left) back off
+    /// 100 ms and are logged at most once a second.
     Serve(ServeArgs),
     /// Run GCOT and SayPlan on the task suite.
     Bench(BenchArgs),
@@ -68,8 +79,8 @@ struct PlanningArgs {
     #[arg(long, default_value_t = 0.6)]
     robot_width: f64,
     /// Most wall time per plan request, seconds.
-    #[arg(long, default_value_t = 30.0)]
-    timeout_s: f64,
+    #[arg(long, default_value_t = Seconds(Duration::from_secs(30)))]
+    timeout_s: Seconds,
 }
 
 #[derive(Args)]
@@ -84,10 +95,50 @@ struct ServeArgs {
     #[arg(long)]
     token_env: Option<String>,
     /// Largest request body accepted, bytes.
-    #[arg(long, default_value_t = 64 * 1024)]
+    #[arg(long, default_value_t = ServiceSettings::default().max_body_bytes)]
     max_body: usize,
+    /// Seconds a new connection has to send its first request's complete headers.
+    #[arg(long, default_value_t = Seconds(ServiceSettings::default().header_timeout))]
+    header_timeout_s: Seconds,
+    /// Seconds a request body has, from the end of its headers, to arrive in full.
+    #[arg(long, default_value_t = Seconds(ServiceSettings::default().body_timeout))]
+    body_timeout_s: Seconds,
+    /// Seconds a keep-alive connection has, from a reply, to send its next request's
+    /// complete headers.
+    #[arg(long, default_value_t = Seconds(ServiceSettings::default().idle_timeout))]
+    idle_timeout_s: Seconds,
+    /// Most connections open at once.
+    #[arg(long, default_value_t = ServiceSettings::default().max_connections)]
+    max_connections: usize,
     #[command(flatten)]
     planning: PlanningArgs,
+}
+
+/// A duration on the command line: a positive, finite number of seconds.
+#[derive(Clone, Copy)]
+struct Seconds(Duration);
+
+impl FromStr for Seconds {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let seconds: f64 = text
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{text}` is not a number of seconds"))?;
+        if seconds <= 0.0 {
+            return Err(format!("{text} s: a time limit must be more than 0 s"));
+        }
+        Duration::try_from_secs_f64(seconds)
+            .map(Seconds)
+            .map_err(|e| format!("{text} s: {e}"))
+    }
+}
+
+impl fmt::Display for Seconds {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.0.as_secs_f64())
+    }
 }
 
 #[derive(Args)]
@@ -150,7 +201,15 @@ fn run_serve(args: ServeArgs) -> Result<(), String> {
     let settings = ServiceSettings {
         token,
         max_body_bytes: args.max_body,
-        plan_timeout: Duration::from_secs_f64(args.planning.timeout_s + 1.0),
+        plan_timeout: args
+            .planning
+            .timeout_s
+            .0
+            .saturating_add(Duration::from_secs(1)),
+        header_timeout: args.header_timeout_s.0,
+        body_timeout: args.body_timeout_s.0,
+        idle_timeout: args.idle_timeout_s.0,
+        max_connections: args.max_connections,
         ..ServiceSettings::default()
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -274,7 +333,7 @@ fn counter(args: &PlanningArgs) -> TokenCounter {
 fn engine_settings(args: &PlanningArgs) -> EngineSettings {
     EngineSettings {
         limits: Limits {
-            timeout: Duration::from_secs_f64(args.timeout_s),
+            timeout: args.timeout_s.0,
             robot_width: Some(args.robot_width),
             ..Limits::default()
         },
