@@ -10,22 +10,22 @@
 mod common;
 
 use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpStream};
+use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use common::Running;
+use common::wire::{HANG, Reply, exchange, read_head, read_to_close};
 use proptest::collection::vec;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use serp_gcot::{PlanHandler, ServiceSettings};
+use serp_gcot_api::client::{ClientError, ClientSettings, GcotClient};
 use serp_gcot_api::{
-    ApiError, ErrorBody, ErrorCode, Feedback, HEALTH_PATH, Health, Method, PLAN_PATH, PlanRequest,
+    ApiError, ErrorCode, Feedback, HEALTH_PATH, Health, Method, PLAN_PATH, PlanRequest,
     PlanResponse, PlanStep, Pose, TargetKind, TokenFigures,
 };
-
-/// How long a test waits for anything before it calls the service hung.
-const HANG: Duration = Duration::from_secs(30);
 
 /// What the gated planner has seen.
 #[derive(Default)]
@@ -151,91 +151,6 @@ fn answer(request: &PlanRequest) -> PlanResponse {
 fn running(planner: &Arc<Planner>, settings: ServiceSettings) -> Running {
     let handler: Arc<dyn PlanHandler> = planner.clone();
     Running::start(handler, settings)
-}
-
-/// An HTTP reply as it came off the wire.
-#[derive(Debug)]
-struct Reply {
-    status: u16,
-    headers: Vec<(String, String)>,
-    body: Vec<u8>,
-}
-
-impl Reply {
-    fn header(&self, name: &str) -> Option<&str> {
-        self.headers
-            .iter()
-            .find(|(key, _)| key.eq_ignore_ascii_case(name))
-            .map(|(_, value)| value.as_str())
-    }
-
-    /// The body as an error reply; panics unless it is one, served as JSON.
-    fn error(&self) -> ApiError {
-        assert_eq!(
-            self.header("content-type"),
-            Some("application/json"),
-            "{self:?}"
-        );
-        let body: ErrorBody = serde_json::from_slice(&self.body)
-            .unwrap_or_else(|e| panic!("not an ErrorBody ({e}): {self:?}"));
-        body.error
-    }
-
-    fn plan(&self) -> PlanResponse {
-        assert_eq!(self.status, 200, "{self:?}");
-        assert_eq!(self.header("content-type"), Some("application/json"));
-        serde_json::from_slice(&self.body).unwrap()
-    }
-}
-
-/// Sends `head` (request line and headers, no blank line) and `body` on a new
-/// connection, and reads the reply until the server closes it.
-fn exchange(address: SocketAddr, head: &str, body: &[u8]) -> Reply {
-    let mut stream = TcpStream::connect(address).unwrap();
-    stream.set_read_timeout(Some(HANG)).unwrap();
-    let mut request =
-        format!("{head}\r\nHost: {address}\r\nConnection: close\r\n\r\n").into_bytes();
-    request.extend_from_slice(body);
-    stream.write_all(&request).unwrap();
-    let mut raw = Vec::new();
-    stream.read_to_end(&mut raw).unwrap();
-    parse_reply(&raw)
-}
-
-fn parse_reply(raw: &[u8]) -> Reply {
-    let split = raw
-        .windows(4)
-        .position(|window| window == b"\r\n\r\n")
-        .unwrap_or_else(|| panic!("no end of headers in {:?}", String::from_utf8_lossy(raw)));
-    let head = std::str::from_utf8(&raw[..split]).unwrap();
-    let mut lines = head.split("\r\n");
-    let status = lines
-        .next()
-        .unwrap()
-        .split(' ')
-        .nth(1)
-        .unwrap()
-        .parse()
-        .unwrap();
-    let headers: Vec<(String, String)> = lines
-        .map(|line| {
-            let (name, value) = line.split_once(':').unwrap();
-            (name.trim().to_string(), value.trim().to_string())
-        })
-        .collect();
-    let reply = Reply {
-        status,
-        headers,
-        body: raw[split + 4..].to_vec(),
-    };
-    if let Some(length) = reply.header("content-length") {
-        assert_eq!(
-            length.parse::<usize>().unwrap(),
-            reply.body.len(),
-            "{reply:?}"
-        );
-    }
-    reply
 }
 
 /// `POST /v1/plan` with a JSON body and these extra header lines.
@@ -443,11 +358,13 @@ fn invalid_bodies_are_refused_naming_what_is_wrong() {
     let missing = bad_request_message(address, r#"{"session":"s"}"#);
     assert!(missing.contains("missing field `task`"), "{missing}");
 
-    let empty = bad_request_message(address, r#"{"task":"  "}"#);
-    assert!(
-        empty.contains("`task`") && empty.contains("empty"),
-        "{empty}"
-    );
+    for wordless in ["", "  ", "?!.", "- , ;", "\\u2014", "🙂 ✓"] {
+        let message = bad_request_message(address, &format!(r#"{{"task":"{wordless}"}}"#));
+        assert!(
+            message.contains("`task`") && message.contains("no words"),
+            "{wordless:?}: {message}"
+        );
+    }
 
     let trailing = bad_request_message(address, r#"{"task":"find"} {}"#);
     assert!(trailing.contains("after the request"), "{trailing}");
@@ -571,6 +488,7 @@ fn the_planners_errors_answer_with_their_codes_statuses() {
         ErrorCode::BadRequest,
         ErrorCode::Unauthorized,
         ErrorCode::NotFound,
+        ErrorCode::RequestTimeout,
         ErrorCode::PayloadTooLarge,
         ErrorCode::UnknownNode,
         ErrorCode::NotPlannable,
@@ -587,17 +505,28 @@ fn the_planners_errors_answer_with_their_codes_statuses() {
     }
 }
 
+/// `count` plan requests that wait in the planner until its gate opens, each on a thread
+/// of its own, once `entered` of them are in the planner.
+fn gated(
+    planner: &Planner,
+    address: SocketAddr,
+    count: usize,
+    entered: usize,
+) -> Vec<std::thread::JoinHandle<Reply>> {
+    let clients = (0..count)
+        .map(|_| std::thread::spawn(move || post_task(address, "wait")))
+        .collect();
+    planner.await_entered(entered);
+    clients
+}
+
 #[test]
 fn requests_beyond_max_concurrent_wait_for_a_slot() {
     let (planner, service) = started(ServiceSettings {
         max_concurrent: 2,
         ..ServiceSettings::default()
     });
-    let address = service.address;
-    let clients: Vec<_> = (0..5)
-        .map(|_| std::thread::spawn(move || post_task(address, "wait")))
-        .collect();
-    planner.await_entered(2);
+    let clients = gated(&planner, service.address, 5, 2);
     assert!(
         clients.iter().all(|client| !client.is_finished()),
         "a request was answered while every plan was gated"
@@ -609,6 +538,82 @@ fn requests_beyond_max_concurrent_wait_for_a_slot() {
     }
     assert_eq!(planner.peak(), 2);
     assert_eq!(planner.seen().len(), 5);
+}
+
+#[test]
+fn connections_busy_with_a_request_are_never_evicted() {
+    let (planner, service) = started(ServiceSettings {
+        max_connections: 4,
+        // A slot for the request whose body comes late, besides the two gated plans.
+        max_concurrent: 3,
+        ..ServiceSettings::default()
+    });
+    let address = service.address;
+    let planning = gated(&planner, address, 2, 2);
+    // Headers complete, the service reading the body (it said "100 Continue"), half of
+    // which is sent.
+    let body = br#"{"task":"find the cup"}"#;
+    let mut reading = TcpStream::connect(address).unwrap();
+    reading.set_read_timeout(Some(HANG)).unwrap();
+    let head = format!(
+        "POST {PLAN_PATH} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\n\
+         Content-Type: application/json\r\nContent-Length: {}\r\n\
+         Expect: 100-continue\r\n\r\n",
+        body.len()
+    );
+    reading.write_all(head.as_bytes()).unwrap();
+    let continued = read_head(&mut reading);
+    assert!(continued.starts_with(b"HTTP/1.1 100"), "{continued:?}");
+    reading.write_all(&body[..5]).unwrap();
+    // Ten times the cap of connections that send nothing: each one that comes evicts one
+    // of those before it, never a busy one.
+    let held: Vec<TcpStream> = (0..40)
+        .map(|_| TcpStream::connect(address).unwrap())
+        .collect();
+    assert_eq!(get(address, HEALTH_PATH).status, 200);
+
+    reading.write_all(&body[5..]).unwrap();
+    assert_eq!(
+        read_to_close(&mut reading).plan().subtasks,
+        ["find the cup"]
+    );
+    planner.open_gate();
+    for client in planning {
+        assert_eq!(client.join().unwrap().status, 200);
+    }
+    drop(held);
+}
+
+#[test]
+fn when_every_connection_is_busy_a_newcomer_waits_for_one() {
+    let (planner, service) = started(ServiceSettings {
+        max_connections: 2,
+        ..ServiceSettings::default()
+    });
+    let address = service.address;
+    let planning = gated(&planner, address, 2, 2);
+    let mut newcomer = TcpStream::connect(address).unwrap();
+    let request =
+        format!("GET {HEALTH_PATH} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\n\r\n");
+    newcomer.write_all(request.as_bytes()).unwrap();
+    // Health needs no plan slot: admitted, it would be answered at once.
+    newcomer
+        .set_read_timeout(Some(Duration::from_millis(300)))
+        .unwrap();
+    let early = newcomer.read(&mut [0; 64]);
+    assert!(
+        early.as_ref().is_err_and(|e| matches!(
+            e.kind(),
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+        )),
+        "answered or closed while every connection was busy: {early:?}"
+    );
+    planner.open_gate();
+    newcomer.set_read_timeout(Some(HANG)).unwrap();
+    assert_eq!(read_to_close(&mut newcomer).status, 200);
+    for client in planning {
+        assert_eq!(client.join().unwrap().status, 200);
+    }
 }
 
 #[test]
@@ -657,4 +662,92 @@ fn random_bodies_always_get_a_json_reply() {
         })
         .unwrap();
     assert_eq!(get(service.address, HEALTH_PATH).status, 200);
+}
+
+/// A TCP forwarder in front of the service that counts the plan requests passing through
+/// it (their request lines), so a test sees how often a client really asked.
+struct CountingProxy {
+    address: SocketAddr,
+    requests: Arc<AtomicUsize>,
+}
+
+impl CountingProxy {
+    /// Forwards every connection to `upstream`, on threads that end with their connection
+    /// (the accepting one with the test process).
+    fn start(upstream: SocketAddr) -> Self {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let address = listener.local_addr().unwrap();
+        let requests = Arc::new(AtomicUsize::new(0));
+        let counter = Arc::clone(&requests);
+        std::thread::spawn(move || {
+            for client in listener.incoming() {
+                let client = client.unwrap();
+                let server = TcpStream::connect(upstream).unwrap();
+                let (reply_from, reply_to) =
+                    (server.try_clone().unwrap(), client.try_clone().unwrap());
+                std::thread::spawn(move || forward(reply_from, reply_to, None));
+                let counter = Arc::clone(&counter);
+                std::thread::spawn(move || forward(client, server, Some(&counter)));
+            }
+        });
+        Self { address, requests }
+    }
+
+    fn requests(&self) -> usize {
+        self.requests.load(Ordering::SeqCst)
+    }
+}
+
+/// Copies `from` to `to` until `from` ends, counting plan request lines into `counter`
+/// before forwarding them.
+fn forward(mut from: TcpStream, mut to: TcpStream, counter: Option<&AtomicUsize>) {
+    let line = format!("POST {PLAN_PATH} HTTP/1.1\r\n").into_bytes();
+    let mut unmatched = Vec::new();
+    let mut buffer = [0; 4096];
+    while let Ok(read @ 1..) = from.read(&mut buffer) {
+        unmatched.extend_from_slice(&buffer[..read]);
+        let found = unmatched.windows(line.len()).filter(|w| *w == line).count();
+        if let Some(counter) = counter {
+            counter.fetch_add(found, Ordering::SeqCst);
+        }
+        // Keep what may be the start of a line split across reads.
+        let keep = unmatched.len().min(line.len() - 1);
+        unmatched.drain(..unmatched.len() - keep);
+        if to.write_all(&buffer[..read]).is_err() {
+            break;
+        }
+    }
+    let _ = to.shutdown(Shutdown::Write);
+}
+
+#[test]
+fn the_daemons_client_asks_once_for_a_task_without_words() {
+    let (planner, service) = started(ServiceSettings::default());
+    let proxy = CountingProxy::start(service.address);
+    let client = GcotClient::new(ClientSettings {
+        base_url: format!("http://{}", proxy.address),
+        token: None,
+        timeout: HANG,
+        retries: 3,
+        backoff: Duration::from_millis(10),
+    })
+    .unwrap();
+    let ask = |task: &str| {
+        let mut sent = request();
+        sent.task = task.into();
+        match client.plan(&sent) {
+            Err(ClientError::Service {
+                error, attempts, ..
+            }) => (error.code, attempts),
+            other => panic!("{task:?}: {other:?}"),
+        }
+    };
+    for (asked, task) in (1..).zip(["", " \t\n ", "?!...", "— ;"]) {
+        assert_eq!(ask(task), (ErrorCode::BadRequest, 1), "{task:?}");
+        assert_eq!(proxy.requests(), asked, "{task:?} was asked again");
+    }
+    assert!(planner.seen().is_empty());
+    // The count sees retries: a model error is asked 1 + 3 times.
+    assert_eq!(ask("fail:model_error"), (ErrorCode::ModelError, 4));
+    assert_eq!(proxy.requests(), 4 + 4);
 }
