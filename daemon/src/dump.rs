@@ -7,7 +7,13 @@
 //!   lines are skipped. MAVProxy loads it with `param load FILE`. The header comment names the
 //!   robot, the time and the config hash; each row is preceded by a comment with its unit,
 //!   bounds, default, scope and meaning (whole-line comments only: older MAVProxy versions do
-//!   not strip comments after a value).
+//!   not strip comments after a value). The last line is the end line `# end crc32 1a2b3c4d`:
+//!   the CRC-32 (IEEE 802.3, as zlib and crc32fast compute it) of every byte before that
+//!   line, in 8 lower-case hex digits. A whole-line comment, so MAVProxy skips it; serpd
+//!   refuses a `.parm` without it, with another checksum, or with anything but whitespace
+//!   after it ([`EndCheck::Required`]), so a file cut short (`MPC_RHO 400` cut to `4`) or
+//!   changed after it was written is not loaded. A `.parm` saved by MAVProxy or edited by
+//!   hand has no valid end line: load it with [`EndCheck::Skip`] (`--no-check`).
 //! - JSON ([`to_json`]): `{robot_id, time, config_hash, params: [{name, key, value, unit, min,
 //!   max, default, scope, description}], ase_history: []}`.
 //!
@@ -15,7 +21,9 @@
 //! loads back bit-exact; parsed as f32 (what MAVProxy sends as REAL32) such a decimal gives
 //! the f32 nearest to the value, the same one the PARAM protocol announces.
 //!
-//! [`load`] / [`parse`] check a whole file before returning anything — syntax, names,
+//! A JSON dump needs no end line: cut short, it is not JSON.
+//!
+//! [`load`] / [`parse`] check a whole file before returning anything — end line, syntax, names,
 //! duplicates, table bounds and the cross-parameter rules (applied to a copy of the current
 //! parameters) — and every error names the file and the line (`.parm`) or the JSON path.
 //! [`write_atomic`] replaces a file so that no reader ever sees a partial one.
@@ -114,8 +122,11 @@ fn civil_date(days: u64) -> (u64, u64, u64) {
     (year, month, day)
 }
 
-/// The `.parm` dump of `params`: header comment, then one commented `NAME VALUE` row per
-/// parameter in table order.
+/// How a `.parm` end line starts; 8 hex digits of the CRC-32 follow.
+const END_PREFIX: &str = "# end crc32 ";
+
+/// The `.parm` dump of `params`: header comment, one commented `NAME VALUE` row per
+/// parameter in table order, then the end line with the checksum of all that.
 pub fn to_parm(params: &PlannerParams, info: &DumpInfo) -> String {
     let mut text = format!(
         "# serp planner parameters\n# robot: \"{}\"\n# time: {}\n# config: {}\n# ASE: {}\n",
@@ -137,7 +148,59 @@ pub fn to_parm(params: &PlannerParams, info: &DumpInfo) -> String {
             params.get(s.id)
         ));
     }
+    let crc = crc32fast::hash(text.as_bytes());
+    text.push_str(&format!("{END_PREFIX}{crc:08x}\n"));
     text
+}
+
+/// Whether a `.parm` file must carry a valid end line (JSON dumps need none).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EndCheck {
+    /// It must: the files serpd writes (dumps, the parameter state file).
+    Required,
+    /// It need not (`serpd params load --no-check`): a `.parm` saved by MAVProxy, which has
+    /// no end line, or one edited by hand, whose checksum no longer matches.
+    Skip,
+}
+
+/// The text of a `.parm` file before its end line, once that line is there, names the
+/// checksum of that text, and is followed by nothing but whitespace.
+fn before_end_line<'t>(text: &'t str, found: &Collector) -> Result<&'t str, DumpError> {
+    let mut offset = 0;
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        let Some(stated) = line.strip_prefix(END_PREFIX) else {
+            offset += line.len();
+            continue;
+        };
+        let number = i + 1;
+        let stated = stated.trim_end();
+        let end = |what: String| found.error(Place::Line(number), Problem::End(what));
+        let crc = Some(stated)
+            .filter(|d| d.len() == 8)
+            .and_then(|d| u32::from_str_radix(d, 16).ok())
+            .ok_or_else(|| end(format!("end line: `{stated}` is not 8 hex digits")))?;
+        let body = &text[..offset];
+        let actual = crc32fast::hash(body.as_bytes());
+        if actual != crc {
+            return Err(end(format!(
+                "end line: the checksum is {crc:08x} but the text before it sums to \
+                 {actual:08x}: the file was changed or damaged after it was written (edited \
+                 by hand? `serpd params load --no-check` skips the check)"
+            )));
+        }
+        let rest = &text[offset + line.len()..];
+        if let Some(at) = rest.find(|c: char| !c.is_whitespace()) {
+            let line = number + 1 + rest[..at].matches('\n').count();
+            let what = "text after the end line (two files joined?)".to_owned();
+            return Err(found.error(Place::Line(line), Problem::End(what)));
+        }
+        return Ok(body);
+    }
+    let what = format!(
+        "no end line `{END_PREFIX}…`: the file is cut short, or serpd did not write it \
+         (a .parm saved by MAVProxy has none: `serpd params load --no-check` loads it)"
+    );
+    Err(found.error(Place::File, Problem::End(what)))
 }
 
 /// The ASE history in one comment line: how many episodes, and how the last one ended
@@ -255,6 +318,8 @@ pub enum Problem {
     },
     /// Not the expected shape (not `NAME VALUE`, not a number, JSON syntax, missing field…).
     Syntax(String),
+    /// A `.parm` file's end line is missing, malformed or does not match (see [`EndCheck`]).
+    End(String),
     /// A parameter given twice.
     Duplicate {
         /// Its MAVLink name.
@@ -270,7 +335,7 @@ impl fmt::Display for Problem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Problem::Io { action, source } => write!(f, "{action} failed: {source}"),
-            Problem::Syntax(what) => f.write_str(what),
+            Problem::Syntax(what) | Problem::End(what) => f.write_str(what),
             Problem::Duplicate { name, first } => {
                 write!(f, "{name} given twice (first at {first})")
             }
@@ -311,7 +376,11 @@ impl std::error::Error for DumpError {
 }
 
 /// Reads and checks the dump at `path` (format detected from its content); see [`parse`].
-pub fn load(path: &Path, base: &PlannerParams) -> Result<Vec<(ParamId, f64)>, DumpError> {
+pub fn load(
+    path: &Path,
+    base: &PlannerParams,
+    check: EndCheck,
+) -> Result<Vec<(ParamId, f64)>, DumpError> {
     let file = path.display().to_string();
     let text = fs::read_to_string(path).map_err(|source| DumpError {
         file: file.clone(),
@@ -321,13 +390,14 @@ pub fn load(path: &Path, base: &PlannerParams) -> Result<Vec<(ParamId, f64)>, Du
             source,
         },
     })?;
-    parse(&text, &file, base)
+    parse(&text, &file, base, check)
 }
 
 /// Checks a whole dump and returns its values in file order, or the first problem found
 /// (nothing is returned then). JSON when the text starts with `{`, `.parm` otherwise; `file`
 /// labels errors. Of a JSON dump only `params[].name` and `params[].value` are read: the
-/// other columns document the table at dump time and the current [`TABLE`] decides.
+/// other columns document the table at dump time and the current [`TABLE`] decides. A
+/// `.parm` must end with its end line if `check` says so; only the text before it is read.
 ///
 /// The values must be valid together on top of `base` (the parameters in force); apply them
 /// with [`apply`], which sets them as one change.
@@ -335,6 +405,7 @@ pub fn parse(
     text: &str,
     file: &str,
     base: &PlannerParams,
+    check: EndCheck,
 ) -> Result<Vec<(ParamId, f64)>, DumpError> {
     let mut found = Collector {
         file,
@@ -343,7 +414,11 @@ pub fn parse(
     if text.trim_start().starts_with('{') {
         parse_json(text, &mut found)?;
     } else {
-        parse_parm(text, &mut found)?;
+        let body = match check {
+            EndCheck::Required => before_end_line(text, &found)?,
+            EndCheck::Skip => text,
+        };
+        parse_parm(body, &mut found)?;
     }
     found.finish(base)
 }
@@ -588,7 +663,7 @@ mod tests {
     }
 
     fn round_trip(text: &str, source: &PlannerParams) {
-        let values = parse(text, "dump", &PlannerParams::default()).unwrap();
+        let values = parse(text, "dump", &PlannerParams::default(), EndCheck::Required).unwrap();
         assert_eq!(values.len(), TABLE.len());
         let back = apply(&PlannerParams::default(), &values).unwrap();
         assert_eq!(&back, source);
@@ -651,6 +726,7 @@ mod tests {
             &to_parm(&PlannerParams::default(), &odd),
             "x",
             &PlannerParams::default(),
+            EndCheck::Required,
         )
         .unwrap();
         assert_eq!(values.len(), TABLE.len());
@@ -683,7 +759,7 @@ mod tests {
     fn hand_written_parm_loads() {
         let text = "# tuned on the gravel yard\n\n  MPC_ETA, 2.5\nMPC_Q_S\t3   # was 1\n\
                     MPC_D_MAX 0.8\r\nMPC_D_MIN,0.6\n#MPC_RHO 1\nMPC_HORIZON 12.0\n";
-        let values = parse(text, "yard.parm", &PlannerParams::default()).unwrap();
+        let values = parse(text, "yard.parm", &PlannerParams::default(), EndCheck::Skip).unwrap();
         assert_eq!(
             values,
             [
@@ -700,9 +776,15 @@ mod tests {
         assert_eq!((p.d_min, p.d_max, p.horizon), (0.6, 0.8, 12));
     }
 
-    /// `parse` of `text` fails, and its message names `expected_at` and contains `words`.
+    /// `parse` of `text` (hand-written: no end line needed) fails, and its message names
+    /// `expected_at` and contains `words`.
     fn bad(text: &str, expected_at: Place, words: &str) {
-        let err = parse(text, "field.parm", &PlannerParams::default()).unwrap_err();
+        bad_with(EndCheck::Skip, text, expected_at, words);
+    }
+
+    /// [`bad`] with the end line checked as `check` says.
+    fn bad_with(check: EndCheck, text: &str, expected_at: Place, words: &str) {
+        let err = parse(text, "field.parm", &PlannerParams::default(), check).unwrap_err();
         assert_eq!(err.at, expected_at, "{err}");
         let message = err.to_string();
         assert!(message.starts_with("field.parm"), "{message}");
@@ -809,13 +891,13 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("robot.parm");
         write_atomic(&path, b"MPC_ETA 2\nMPC_BK 99\n").unwrap();
-        let err = load(&path, &PlannerParams::default()).unwrap_err();
+        let err = load(&path, &PlannerParams::default(), EndCheck::Skip).unwrap_err();
         assert_eq!(
             err.to_string(),
             format!("{}:2: MPC_BK: 99 is outside [0.001, 10]", path.display())
         );
         let missing = dir.path().join("missing.json");
-        let err = load(&missing, &PlannerParams::default()).unwrap_err();
+        let err = load(&missing, &PlannerParams::default(), EndCheck::Required).unwrap_err();
         assert!(
             matches!(err.problem, Problem::Io { action: "read", .. }),
             "{err}"
@@ -823,11 +905,72 @@ mod tests {
         assert!(err.to_string().contains("missing.json"), "{err}");
         let json = dir.path().join("robot.json");
         write_atomic(&json, to_json(&unusual(), &info()).as_bytes()).unwrap();
-        let values = load(&json, &PlannerParams::default()).unwrap();
+        let values = load(&json, &PlannerParams::default(), EndCheck::Required).unwrap();
         assert_eq!(
             apply(&PlannerParams::default(), &values).unwrap(),
             unusual()
         );
+    }
+
+    #[test]
+    fn the_end_line_is_the_crc32_of_everything_before_it() {
+        // The CRC-32 check value of the IEEE polynomial (zlib, PNG, Ethernet).
+        assert_eq!(crc32fast::hash(b"123456789"), 0xcbf4_3926);
+        let text = to_parm(&unusual(), &info());
+        let (body, last) = text.trim_end().rsplit_once('\n').unwrap();
+        let crc = crc32fast::hash(format!("{body}\n").as_bytes());
+        assert_eq!(last, format!("# end crc32 {crc:08x}"));
+        assert!(text.ends_with(&format!("{last}\n")));
+        // Whitespace after the end line is fine (an editor's final newlines).
+        let padded = format!("{text}\n  \n");
+        let values = parse(&padded, "x", &PlannerParams::default(), EndCheck::Required);
+        assert_eq!(values.unwrap().len(), TABLE.len());
+    }
+
+    #[test]
+    fn a_parm_cut_short_changed_or_joined_is_refused_unless_unchecked() {
+        let mut p = PlannerParams::default();
+        p.set(ParamId::Rho, 400.0).unwrap();
+        let text = to_parm(&p, &info());
+        let rho = text.find("MPC_RHO          400").unwrap() + "MPC_RHO          4".len();
+        let cut = &text[..rho];
+        let lines = text.lines().count();
+        // Cut: `MPC_RHO 4` would load (4 is within bounds), but the end line is gone.
+        bad_with(EndCheck::Required, cut, Place::File, "no end line");
+        bad_with(EndCheck::Required, cut, Place::File, "--no-check");
+        let loose = parse(cut, "x", &PlannerParams::default(), EndCheck::Skip).unwrap();
+        assert!(loose.contains(&(ParamId::Rho, 4.0)), "unchecked, it loads");
+        // Changed: one digit of a value.
+        let changed = text.replace("MPC_RHO          400", "MPC_RHO          401");
+        bad_with(
+            EndCheck::Required,
+            &changed,
+            Place::Line(lines),
+            "changed or damaged",
+        );
+        let values = parse(&changed, "x", &PlannerParams::default(), EndCheck::Skip).unwrap();
+        assert!(values.contains(&(ParamId::Rho, 401.0)));
+        // Joined: another file after the end line.
+        let joined = format!("{text}\nMPC_RHO 1\n");
+        bad_with(
+            EndCheck::Required,
+            &joined,
+            Place::Line(lines + 2),
+            "after the end line",
+        );
+        let last = text.trim_end().rsplit_once('\n').unwrap().1;
+        let broken = text.replace(last, "# end crc32 xyz");
+        bad_with(
+            EndCheck::Required,
+            &broken,
+            Place::Line(lines),
+            "not 8 hex digits",
+        );
+        // A MAVProxy file (`NAME VALUE`, no comments) loads only unchecked.
+        let mavproxy = "MPC_ETA          2.000000\nMPC_Q_S          1.000000\n";
+        bad_with(EndCheck::Required, mavproxy, Place::File, "MAVProxy");
+        let values = parse(mavproxy, "x", &PlannerParams::default(), EndCheck::Skip).unwrap();
+        assert_eq!(values, [(ParamId::Eta, 2.0), (ParamId::QS, 1.0)]);
     }
 
     #[test]

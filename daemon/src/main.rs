@@ -7,7 +7,7 @@
 //! serpd goal X Y [YAW] [--config PATH]
 //! serpd task "INSTRUCTION" [--config PATH]   plan it with the GCOT service ([gcot]), drive it
 //! serpd params dump [--format parm|json] [--out FILE] [--config PATH]
-//! serpd params load FILE [--config PATH]
+//! serpd params load FILE [--no-check] [--config PATH]
 //! ```
 //!
 //! `status`, `goal`, `task` and `params` talk to the running daemon over its control socket (the
@@ -41,7 +41,7 @@ use serp_core::params::PlannerParams;
 use serpd::config::{self, Config, LogFormat};
 use serpd::control_socket::{self, ClientError, Request};
 use serpd::demo;
-use serpd::dump::{self, DumpInfo};
+use serpd::dump::{self, DumpInfo, EndCheck};
 use serpd::memory_cli::{self, MemoryCommand};
 use std::path::Path;
 use std::path::PathBuf;
@@ -137,6 +137,10 @@ enum ParamsAction {
     Load {
         /// A `.parm` or JSON dump.
         file: PathBuf,
+        /// Load a `.parm` without serpd's end line (`# end crc32 …`), or whose checksum no
+        /// longer matches: one saved by MAVProxy, or edited by hand.
+        #[arg(long)]
+        no_check: bool,
         /// Configuration file (for the control socket's path).
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
@@ -269,10 +273,19 @@ fn params(action: ParamsAction) -> ExitCode {
                 Ok(())
             })
         }
-        ParamsAction::Load { file, config } => client(&config, |path| async move {
+        ParamsAction::Load {
+            file,
+            no_check,
+            config,
+        } => client(&config, |path| async move {
             let reply = control_socket::request(&path, &Request::Params).await?;
             let running: PlannerParams = serde_json::from_value(reply["params"].clone())?;
-            let values = dump::load(&file, &running)?;
+            let check = if no_check {
+                EndCheck::Skip
+            } else {
+                EndCheck::Required
+            };
+            let values = dump::load(&file, &running, check)?;
             let values = values
                 .iter()
                 .map(|(id, v)| (id.spec().name.to_string(), *v))

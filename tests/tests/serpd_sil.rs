@@ -483,15 +483,27 @@ fn field_dumps_loads_status_and_goals_through_the_control_socket() {
         (Some(1.25), Some("1/m"))
     );
 
-    // A valid edit loads and reaches the GCS's view; an invalid one changes nothing.
+    // The dump loads back as written; a hand edit breaks its end line's checksum, so it
+    // loads only with --no-check; there it reaches the GCS's view; an invalid one changes
+    // nothing.
+    let (ok, _, err) = serpd(&cfg, &["params", "load", parm.to_str().unwrap()]);
+    assert!(ok, "{err}");
     std::fs::write(&parm, edit(&edit(&text, "MPC_ETA", "1.75"), "MPC_P_V", "2")).unwrap();
     let (ok, _, err) = serpd(&cfg, &["params", "load", parm.to_str().unwrap()]);
+    assert!(!ok && err.contains("changed or damaged"), "{err}");
+    let (ok, _, err) = serpd(
+        &cfg,
+        &["params", "load", "--no-check", parm.to_str().unwrap()],
+    );
     assert!(ok, "{err}");
     let params = rig.ask(json!({"op": "params"}));
     assert_eq!(params["values"]["MPC_ETA"].as_f64(), Some(1.75));
     assert_eq!(params["values"]["MPC_P_V"].as_f64(), Some(2.0));
     std::fs::write(&parm, "MPC_ETA 0.5\nMPC_D_MAX 99\n").unwrap();
-    let (ok, _, err) = serpd(&cfg, &["params", "load", parm.to_str().unwrap()]);
+    let (ok, _, err) = serpd(
+        &cfg,
+        &["params", "load", "--no-check", parm.to_str().unwrap()],
+    );
     assert!(!ok && err.contains("MPC_D_MAX"), "{err}");
     let params = rig.ask(json!({"op": "params"}));
     assert_eq!(
