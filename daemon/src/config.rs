@@ -397,10 +397,11 @@ fn invalid(key: &str, message: impl Into<String>) -> Invalid {
 }
 
 impl Config {
-    /// Reads and checks the file at `path`.
+    /// Reads and checks the file at `path`: a regular file of at most
+    /// [`TEXT_LIMIT`](crate::regular_file::TEXT_LIMIT) bytes.
     pub fn load(path: &Path) -> Result<Config, SourceError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
+        let text = crate::regular_file::read_to_string(path, crate::regular_file::TEXT_LIMIT)
             .map_err(|e| SourceError::file(&file, format!("cannot read: {e}")))?;
         Config::parse(&text, &file)
     }
@@ -703,6 +704,16 @@ mod tests {
         assert!(e.message.contains("roomba"), "{e}");
         let e = Config::parse("robot_id = \"x\"\n", "empty.toml").unwrap_err();
         assert!(e.message.contains("missing field"), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let e = Config::load(dir.path()).unwrap_err();
+        assert!(
+            e.message.contains("not a regular file (a directory)"),
+            "{e}"
+        );
+        assert!(
+            e.to_string().starts_with(&dir.path().display().to_string()),
+            "{e}"
+        );
     }
 
     #[test]

@@ -29,6 +29,7 @@
 //! [`write_atomic`] replaces a file so that no reader ever sees a partial one.
 
 use crate::param_protocol::by_name;
+use crate::regular_file::{self, TEXT_LIMIT};
 use serde::Serialize;
 use serp_core::params::{ParamError, ParamId, PlannerParams, Scope, TABLE, check};
 use std::fmt;
@@ -376,13 +377,14 @@ impl std::error::Error for DumpError {
 }
 
 /// Reads and checks the dump at `path` (format detected from its content); see [`parse`].
+/// Only a regular file of at most [`TEXT_LIMIT`] bytes is read ([`regular_file`]).
 pub fn load(
     path: &Path,
     base: &PlannerParams,
     check: EndCheck,
 ) -> Result<Vec<(ParamId, f64)>, DumpError> {
     let file = path.display().to_string();
-    let text = fs::read_to_string(path).map_err(|source| DumpError {
+    let text = regular_file::read_to_string(path, TEXT_LIMIT).map_err(|source| DumpError {
         file: file.clone(),
         at: Place::File,
         problem: Problem::Io {
@@ -903,6 +905,16 @@ mod tests {
             "{err}"
         );
         assert!(err.to_string().contains("missing.json"), "{err}");
+        let zero = dir.path().join("zero.parm");
+        std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+        let err = load(&zero, &PlannerParams::default(), EndCheck::Skip).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: read failed: not a regular file (a character device)",
+                zero.display()
+            )
+        );
         let json = dir.path().join("robot.json");
         write_atomic(&json, to_json(&unusual(), &info()).as_bytes()).unwrap();
         let values = load(&json, &PlannerParams::default(), EndCheck::Required).unwrap();

@@ -28,5 +28,6 @@ pub mod param_memory;
 pub mod param_protocol;
 pub mod perception_feed;
 pub mod recovery;
+pub mod regular_file;
 pub mod safety;
 pub mod state;

@@ -18,11 +18,13 @@
 //! The whole dump is read and checked before the store is opened: JSON syntax, the fields
 //! read (by their JSON path), each imported P against the parameter table, each weight within
 //! `WEIGHT_BOUNDS`, the start time. A malformed dump is an error naming the file and what is
-//! wrong, and nothing is written.
+//! wrong, and nothing is written. Only a regular file of at most 16 MiB is read
+//! ([`regular_file`]).
 
 use crate::dump::parse_rfc3339;
 use crate::param_memory::{ParamMemory, Record, Scene, SharedEmbedder};
 use crate::recovery::EpisodeEnd;
+use crate::regular_file;
 use serde::Deserialize;
 use serde::de::IgnoredAny;
 use serp_core::ase::{Tunables, WEIGHT_BOUNDS, WEIGHT_NAMES, weights_to_array};
@@ -32,6 +34,11 @@ use serp_core::sensitivity::LossWeights;
 use serp_memory::{Caption, DESCRIBER, Outcome};
 use std::fmt;
 use std::path::Path;
+
+/// Largest dump an import reads [bytes] (16 MiB): a JSON field dump with the whole ASE history
+/// ([`EPISODES_KEPT`](crate::recovery::EPISODES_KEPT) episodes and their epochs) is a few
+/// hundred kB.
+const DUMP_LIMIT: u64 = 16 << 20;
 
 /// The fields of a JSON dump that an import reads.
 #[derive(Deserialize)]
@@ -131,7 +138,8 @@ pub fn import(
         |n| n.to_string_lossy().into(),
     );
     let bad = |e: String| ImportError::Dump(format!("{}: {e}", dump.display()));
-    let text = std::fs::read_to_string(dump).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let text = regular_file::read_to_string(dump, DUMP_LIMIT)
+        .map_err(|e| bad(format!("cannot read: {e}")))?;
     let (robot_id, pending, mut done) = check(&text, &file).map_err(bad)?;
     let memory = ParamMemory::open(store, &robot_id)
         .map_err(ImportError::Store)?
@@ -477,5 +485,14 @@ mod tests {
         let fresh = store.with_file_name("fresh.mem");
         assert!(import(&dump, &fresh, &hash()).is_err());
         assert!(!fresh.exists(), "a malformed dump creates no store");
+        let zero = dump.with_file_name("zero.json");
+        std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+        let Err(ImportError::Dump(e)) = import(&zero, &store, &hash()) else {
+            panic!("/dev/zero: not a dump error");
+        };
+        assert!(
+            e.contains("zero.json: cannot read: not a regular file"),
+            "{e}"
+        );
     }
 }

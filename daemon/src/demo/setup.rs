@@ -1,6 +1,7 @@
 //! The scenario and goal of a run, from the command line; the built-in corridor by default.
 
 use super::{DemoError, Options};
+use crate::regular_file::{self, TEXT_LIMIT};
 use crate::state::Goal;
 use serp_sim::scenario::Scenario;
 use std::path::{Path, PathBuf};
@@ -15,6 +16,14 @@ const BUILT_IN_GOAL: Goal = Goal {
     y: 0.0,
     yaw: None,
 };
+
+/// The scenario file at `path`: a regular file of at most [`TEXT_LIMIT`] bytes.
+fn load_scenario(path: &Path) -> Result<Scenario, DemoError> {
+    let file = path.display().to_string();
+    let text = regular_file::read_to_string(path, TEXT_LIMIT)
+        .map_err(|e| DemoError::Usage(format!("{file}: cannot read: {e}")))?;
+    Scenario::from_toml(&text, &file).map_err(|e| DemoError::Usage(e.to_string()))
+}
 
 /// The scenario and goal of a run, resolved from the command line.
 pub(crate) struct Setup {
@@ -49,10 +58,7 @@ impl Setup {
                     .map_err(|e| DemoError::Setup(e.to_string()))?,
                 None,
             ),
-            Some(p) => (
-                Scenario::load(p).map_err(|e| DemoError::Usage(e.to_string()))?,
-                Some(p.to_path_buf()),
-            ),
+            Some(p) => (load_scenario(p)?, Some(p.to_path_buf())),
         };
         let file = path
             .as_ref()
@@ -127,5 +133,10 @@ mod tests {
             .unwrap();
         assert_eq!(e.exit_code(), 2);
         assert!(e.to_string().contains("/nowhere/x.toml"), "{e}");
+        let e = Setup::resolve(&options(&["--scenario", "/dev/zero"]).unwrap())
+            .err()
+            .unwrap();
+        assert_eq!(e.exit_code(), 2);
+        assert!(e.to_string().contains("not a regular file"), "{e}");
     }
 }
