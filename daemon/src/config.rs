@@ -19,6 +19,11 @@
 //!
 //! [mpc]                             # optional: planner parameters (the parameter table)
 //!
+//! [params]                          # optional: live parameters kept across restarts
+//! # state_file = "/var/lib/serpd/params.parm"   # `serpd params save` writes the live values
+//!                                   # there (a checked .parm); read at start over [mpc]; off if unset
+//! persist = false                   # true: also save every applied change (≤ once a second)
+//!
 //! [perception]                      # required
 //! listen = "0.0.0.0:20010"          # UDP address the perception feed (SRPF) arrives on
 //! stale_after = 0.5                 # [s] no perception this long → stop
@@ -95,6 +100,9 @@ pub struct Config {
     /// Planner parameters; missing keys take the parameter table's defaults.
     #[serde(default)]
     pub mpc: PlannerParams,
+    /// Live parameters kept across restarts.
+    #[serde(default)]
+    pub params: ParamsConfig,
     /// The perception feed.
     pub perception: PerceptionConfig,
     /// The occupancy grid for the global path.
@@ -146,6 +154,19 @@ pub enum BaseConfig {
         #[serde(default = "default_mavlink_startup")]
         startup_timeout: f64,
     },
+}
+
+/// The live parameters kept across restarts, as ArduPilot keeps its own
+/// ([`crate::param_state`]).
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ParamsConfig {
+    /// The checked `.parm` the live parameters are saved to (`serpd params save`, or every
+    /// change with `persist`) and read from at start, over `[mpc]`; none: not kept.
+    pub state_file: Option<PathBuf>,
+    /// Save every applied change too (PARAM_SET, `set_params`, `params load`, ASE's
+    /// adaptations), at most once a second.
+    pub persist: bool,
 }
 
 /// The perception feed.
@@ -447,7 +468,23 @@ impl Config {
             return Err(invalid("operator.system_id", "0 is the broadcast id"));
         }
         self.check_ase()?;
-        self.check_gcot()
+        self.check_gcot()?;
+        self.check_params()
+    }
+
+    fn check_params(&self) -> Result<(), Invalid> {
+        let p = &self.params;
+        match &p.state_file {
+            Some(file) if file.file_name().is_none() => Err(invalid(
+                "params.state_file",
+                format!("{} does not name a file", file.display()),
+            )),
+            None if p.persist => Err(invalid(
+                "params.persist",
+                "needs params.state_file (where to save the parameters)",
+            )),
+            _ => Ok(()),
+        }
     }
 
     fn check_gcot(&self) -> Result<(), Invalid> {
@@ -761,6 +798,32 @@ mod tests {
             e.field == "ase.openai" && e.message.contains("ftp://x"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn the_parameter_state_is_off_unless_a_file_is_configured() {
+        let (text, _) = profile("hunter2.toml");
+        let config = Config::parse(&text, "h.toml").unwrap();
+        assert_eq!(config.params, ParamsConfig::default());
+        let table =
+            "[params]\nstate_file = \"/var/lib/serpd/params.parm\"\npersist = true\n\n[log]";
+        let config = Config::parse(&text.replacen("[log]", table, 1), "h.toml").unwrap();
+        assert_eq!(
+            config.params.state_file.as_deref(),
+            Some(Path::new("/var/lib/serpd/params.parm"))
+        );
+        assert!(config.params.persist);
+        assert_eq!(
+            Config::parse(&config.to_toml(), "effective").unwrap(),
+            config
+        );
+        let e = error("[log]", "[params]\npersist = true\n\n[log]");
+        assert_eq!(e.field, "params.persist", "{e}");
+        assert!(e.message.contains("needs params.state_file"), "{e}");
+        let e = error("[log]", "[params]\nstate_file = \"/\"\n\n[log]");
+        assert_eq!(e.field, "params.state_file", "{e}");
+        let e = error("[log]", "[params]\nstatefile = \"x\"\n\n[log]");
+        assert!(e.message.contains("statefile"), "{e}");
     }
 
     #[test]

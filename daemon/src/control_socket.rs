@@ -1,5 +1,5 @@
 //! The local control socket: a Unix stream socket (mode 0600, so only serpd's user and root
-//! can use it) through which `serpd status`, `serpd goal` and `serpd params dump|load` talk
+//! can use it) through which `serpd status`, `serpd goal` and `serpd params dump|load|save` talk
 //! to the running daemon.
 //!
 //! Protocol: one JSON request per line, one JSON reply per line.
@@ -9,8 +9,12 @@
 //! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}, "task":{…}}` |
 //! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}, "ase_history":[episodes]}` |
 //! | `{"cmd":"set_params","values":[["MPC_ETA", 1.5], …]}` | `{"ok":true}` — all or nothing |
+//! | `{"cmd":"save_params"}` | `{"ok":true,"file":"…","version":N}` — the live parameters written to `[params] state_file` ([`crate::param_state`]) |
 //! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true}` |
 //! | `{"cmd":"task","instruction":"…"}` | `{"ok":true,"session":"…"}` — GCOT plans it ([`crate::global_plan`]) |
+//!
+//! `status`'s `params_state` is `null` without `[params] state_file`, else `{file, persist,
+//! version, saves, last_error}`: the version last saved and how many saves were made.
 //!
 //! `status`'s `task` is the [`TaskReport`](crate::global_plan::TaskReport): `instruction`,
 //! `session`, `state` (`idle`, `planning`, `driving`, `done`, `failed`, `cancelled`), `step`
@@ -20,6 +24,7 @@
 //! usable. Lines longer than [`MAX_LINE`] close the connection.
 
 use crate::global_plan;
+use crate::param_state::ParamState;
 use crate::state::{Goal, NavKind, Shared};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -50,6 +55,8 @@ pub enum Request {
         /// (name, value) pairs.
         values: Vec<(String, f64)>,
     },
+    /// Writes the live parameters to `[params] state_file`, so a restart starts with them.
+    SaveParams,
     /// Sets the navigation goal (world frame, [m] and [rad]).
     Goal {
         /// x [m].
@@ -118,6 +125,13 @@ async fn connection(stream: UnixStream, shared: Arc<Shared>, health: watch::Rece
             Ok(_) => {}
         }
         let reply = match serde_json::from_str::<Request>(line.trim()) {
+            // A save waits for the disk: on the blocking pool, not on this worker.
+            Ok(Request::SaveParams) => {
+                let s = shared.clone();
+                tokio::task::spawn_blocking(move || save_params(&s))
+                    .await
+                    .unwrap_or_else(|e| json!({"error": format!("the save failed: {e}")}))
+            }
             Ok(request) => answer(&request, &shared, *health.borrow()),
             Err(e) => json!({"error": format!("bad request: {e}")}),
         };
@@ -129,7 +143,7 @@ async fn connection(stream: UnixStream, shared: Arc<Shared>, health: watch::Rece
     }
 }
 
-/// The reply to one request.
+/// The reply to one request (`save_params` blocks for the write and its fsyncs).
 pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
     match request {
         Request::Status => json!({
@@ -141,6 +155,7 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
             "kill_latency_us": shared.kill_latency.summary(),
             "ase": shared.ase.episodes().last(),
             "task": shared.task.report(),
+            "params_state": shared.param_state.as_ref().map(ParamState::report),
         }),
         Request::Params => json!({
             "robot_id": shared.robot_id,
@@ -149,6 +164,7 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
             "ase_history": shared.ase.episodes(),
         }),
         Request::SetParams { values } => set_params(shared, values),
+        Request::SaveParams => save_params(shared),
         Request::Goal { x, y, yaw } => goal(
             shared,
             Goal {
@@ -182,6 +198,23 @@ fn set_params(shared: &Shared, values: &[(String, f64)]) -> Value {
                 format_args!("{} params loaded", resolved.len()),
             );
             json!({"ok": true})
+        }
+        Err(e) => json!({"error": e.to_string()}),
+    }
+}
+
+fn save_params(shared: &Shared) -> Value {
+    let Some(state) = &shared.param_state else {
+        return json!({"error": "no parameter state file: set [params] state_file = \
+            \"/var/lib/serpd/params.parm\" in the config (and persist = true to save every change)"});
+    };
+    match state.save(shared) {
+        Ok(version) => {
+            shared.events.emit(
+                crate::events::Severity::Notice,
+                format_args!("params v{version} saved"),
+            );
+            json!({"ok": true, "file": state.file(), "version": version})
         }
         Err(e) => json!({"error": e.to_string()}),
     }
@@ -244,5 +277,28 @@ pub async fn request(path: &Path, request: &Request) -> Result<Value, ClientErro
     match reply.get("error").and_then(Value::as_str) {
         Some(why) => Err(ClientError::Refused(why.to_string())),
         None => Ok(reply),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::events::Events;
+    use serp_core::params::PlannerParams;
+
+    fn shared() -> Shared {
+        let (events, _rx) = Events::new(16);
+        Shared::new("r".into(), 0, PlannerParams::default(), false, events)
+    }
+
+    #[test]
+    fn save_params_without_a_state_file_says_how_to_configure_one() {
+        let reply = answer(&Request::SaveParams, &shared(), Health::Ready);
+        let why = reply["error"].as_str().unwrap();
+        assert!(why.contains("[params] state_file = "), "{why}");
+        let status = answer(&Request::Status, &shared(), Health::Ready);
+        assert!(status["params_state"].is_null(), "{status}");
+        let wire: Request = serde_json::from_str(r#"{"cmd":"save_params"}"#).unwrap();
+        assert_eq!(wire, Request::SaveParams);
     }
 }

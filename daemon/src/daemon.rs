@@ -1,7 +1,8 @@
-//! `serpd run`: starts the base, then the tasks — perception receiver, control loop,
-//! navigator, base watcher, operator link, and with `[gcot]` the global planner — and runs
-//! until SIGINT/SIGTERM or until a task that safety depends on ends. On the way out the base
-//! gets a stop frame.
+//! `serpd run`: reads the parameter state file (`[params]`), starts the base, then the tasks —
+//! perception receiver, control loop, navigator, base watcher, operator link, with `[gcot]`
+//! the global planner, with `[params] persist` the parameter persister — and runs until
+//! SIGINT/SIGTERM or until a task that safety depends on ends. On the way out the base gets a
+//! stop frame, then unsaved parameter changes are saved (with `persist`).
 
 use crate::config::AdvisorKind;
 use crate::config::{BaseConfig, Config, GcotConfig};
@@ -12,6 +13,7 @@ use crate::global_plan;
 use crate::navigator::Navigator;
 use crate::operator::{self, Identity, Link, LinkConfig};
 use crate::param_memory::ParamMemory;
+use crate::param_state::{self, ParamState};
 use crate::perception_feed;
 use crate::recovery::{AseParts, BoxedAdvisor};
 use crate::safety::StopReason;
@@ -47,6 +49,19 @@ pub enum RunError {
     Setup(String),
     /// A task that safety depends on ended.
     TaskEnded(&'static str),
+    /// The parameter state file (`[params] state_file`) is damaged or invalid.
+    State(String),
+}
+
+impl RunError {
+    /// The process exit code: 2 for a state file that needs fixing (like a bad config:
+    /// restarting cannot help), else 1.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            RunError::State(_) => 2,
+            _ => 1,
+        }
+    }
 }
 
 impl fmt::Display for RunError {
@@ -56,6 +71,7 @@ impl fmt::Display for RunError {
             RunError::Io(e) => write!(f, "{e}"),
             RunError::Setup(e) => write!(f, "setup: {e}"),
             RunError::TaskEnded(what) => write!(f, "the {what} task ended"),
+            RunError::State(e) => f.write_str(e),
         }
     }
 }
@@ -80,8 +96,10 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// Starts the base, then every task.
+    /// Reads the parameter state file (if any), starts the base, then every task.
     pub async fn start(config: Config) -> Result<Daemon, RunError> {
+        let restored = param_state::restore(&config).map_err(|e| RunError::State(e.to_string()))?;
+        restored.log();
         let robot = config
             .vehicle
             .robot_model()
@@ -93,13 +111,14 @@ impl Daemon {
         let base = Arc::new(start_base(&config).await?);
         info!(robot = %config.robot_id, "base ready");
         let (events, events_rx) = Events::new(256);
-        let shared = Arc::new(Shared::new(
+        let shared = Shared::new(
             config.robot_id.clone(),
             config.hash(),
-            config.mpc,
+            restored.params,
             config.safety.arm_at_start,
             events,
-        ));
+        );
+        let shared = Arc::new(shared.with_param_state(ParamState::configured(&config.params)));
         let advisor = advisor(&config, &robot)?;
         let gcot = config.gcot.as_ref().map(gcot_client).transpose()?;
         let memory = match &config.ase.memory {
@@ -155,6 +174,13 @@ impl Daemon {
             });
         }
         tasks.spawn(watch_base(shared.clone(), base.clone()));
+        if config.params.persist {
+            let s = shared.clone();
+            tasks.spawn(async move {
+                param_state::persist(s).await;
+                "parameter persister"
+            });
+        }
         tasks.spawn(async move {
             if let Err(e) = operator::run(Arc::new(link), events_rx).await {
                 error!(error = %e, "operator link failed");
@@ -195,6 +221,7 @@ impl Daemon {
         let _ = self.stop.send(true);
         self.tasks.abort_all();
         while self.tasks.join_next().await.is_some() {}
+        param_state::flush(&self.shared).await;
         outcome
     }
 }

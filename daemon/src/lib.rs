@@ -26,6 +26,7 @@ pub mod navigator;
 pub mod operator;
 pub mod param_memory;
 pub mod param_protocol;
+pub mod param_state;
 pub mod perception_feed;
 pub mod recovery;
 pub mod regular_file;

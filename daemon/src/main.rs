@@ -8,6 +8,7 @@
 //! serpd task "INSTRUCTION" [--config PATH]   plan it with the GCOT service ([gcot]), drive it
 //! serpd params dump [--format parm|json] [--out FILE] [--config PATH]
 //! serpd params load FILE [--no-check] [--config PATH]
+//! serpd params save [--config PATH]   the live parameters to [params] state_file
 //! ```
 //!
 //! `status`, `goal`, `task` and `params` talk to the running daemon over its control socket (the
@@ -32,17 +33,20 @@
 //!
 //! Exit codes: 0 after a clean shutdown (SIGINT/SIGTERM), a passing check, a demo that
 //! reached its goal without a collision, or a memory command that ran; 2 for a bad command
-//! line, configuration, scenario or dump (the message names the file, line and key, or the
-//! JSON path); 1 when the daemon could not run (base, sockets), a task it depends on ended, a
-//! demo did not reach its goal, or a memory command could not use its store.
+//! line, configuration, parameter state file, scenario or dump (the message names the file,
+//! line and key, or the JSON path); 1 when the daemon could not run (base, sockets), a task
+//! it depends on ended, a demo did not reach its goal, or a memory command could not use its
+//! store.
 
 use clap::{Parser, Subcommand};
 use serp_core::params::PlannerParams;
 use serpd::config::{self, Config, LogFormat};
 use serpd::control_socket::{self, ClientError, Request};
+use serpd::daemon::RunError;
 use serpd::demo;
 use serpd::dump::{self, DumpInfo, EndCheck};
 use serpd::memory_cli::{self, MemoryCommand};
+use serpd::param_state;
 use std::path::Path;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -104,7 +108,7 @@ enum Command {
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
     },
-    /// Dump or load planner parameters.
+    /// Dump, load or save planner parameters.
     Params {
         #[command(subcommand)]
         action: ParamsAction,
@@ -130,6 +134,13 @@ enum ParamsAction {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Configuration file.
+        #[arg(long, default_value = config::DEFAULT_PATH)]
+        config: PathBuf,
+    },
+    /// Make the running daemon write its live parameters to `[params] state_file`, which it
+    /// reads at its next start.
+    Save {
+        /// Configuration file (for the control socket's path).
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
     },
@@ -205,7 +216,7 @@ where
         Ok(c) => c,
         Err(code) => return code,
     };
-    block_on(false, f(config.control_socket.clone()))
+    block_on(false, f(config.control_socket.clone()), |_| 1)
 }
 
 /// A runtime: two workers (as many as the robot's computer has cores to spare) if `multi`,
@@ -224,11 +235,12 @@ fn runtime(multi: bool) -> Result<Runtime, ExitCode> {
     })
 }
 
-/// Runs `future` on a fresh runtime (two workers if `multi`, else one thread); exit code 1
-/// with the error on stderr (and in the log) if it fails.
+/// Runs `future` on a fresh runtime (two workers if `multi`, else one thread); if it fails,
+/// the error goes to stderr (and the log) and the exit code is `exit_code` of it.
 fn block_on<E: std::fmt::Display>(
     multi: bool,
     future: impl std::future::Future<Output = Result<(), E>>,
+    exit_code: impl FnOnce(&E) -> u8,
 ) -> ExitCode {
     let runtime = match runtime(multi) {
         Ok(rt) => rt,
@@ -239,7 +251,7 @@ fn block_on<E: std::fmt::Display>(
         Err(e) => {
             tracing::error!("{e}");
             eprintln!("serpd: {e}");
-            ExitCode::FAILURE
+            ExitCode::from(exit_code(&e))
         }
     }
 }
@@ -294,6 +306,12 @@ fn params(action: ParamsAction) -> ExitCode {
             eprintln!("serpd: {} applied", file.display());
             Ok(())
         }),
+        ParamsAction::Save { config } => client(&config, |path| async move {
+            let reply = control_socket::request(&path, &Request::SaveParams).await?;
+            let file = reply["file"].as_str().unwrap_or("the state file");
+            eprintln!("serpd: parameters v{} saved to {file}", reply["version"]);
+            Ok(())
+        }),
     }
 }
 
@@ -326,13 +344,23 @@ fn load(path: &Path) -> Result<Config, ExitCode> {
     })
 }
 
+/// Prints the effective configuration, then which parameters a start would take from the
+/// state file (`[params] state_file`); exit code 2 if either is bad.
 fn check(path: &Path) -> ExitCode {
-    match load(path) {
-        Ok(config) => {
-            print!("{}", config.to_toml());
+    let config = match load(path) {
+        Ok(config) => config,
+        Err(code) => return code,
+    };
+    print!("{}", config.to_toml());
+    match param_state::restore(&config) {
+        Ok(restored) => {
+            print!("{}", restored.describe());
             ExitCode::SUCCESS
         }
-        Err(code) => code,
+        Err(e) => {
+            eprintln!("serpd: {e}");
+            ExitCode::from(2)
+        }
     }
 }
 
@@ -342,7 +370,7 @@ fn run(path: &Path, log_format: Option<LogFormat>) -> ExitCode {
         Err(code) => return code,
     };
     serp_hal::logging::init(log_format.unwrap_or(config.log.format) == LogFormat::Json);
-    block_on(true, serpd::daemon::run(config))
+    block_on(true, serpd::daemon::run(config), RunError::exit_code)
 }
 
 fn run_demo(options: demo::Options, log_format: Option<LogFormat>) -> ExitCode {

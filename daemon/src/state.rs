@@ -1,9 +1,10 @@
 //! What the daemon's tasks share: the safety latch, live parameters, the navigation goal,
-//! the latest status, the perception feed, the global path, the event queue and the GCOT
-//! task board.
+//! the latest status, the perception feed, the global path, the event queue, the GCOT
+//! task board and where the parameters are kept.
 
 use crate::events::Events;
 use crate::global_plan::TaskBoard;
+use crate::param_state::ParamState;
 use crate::perception_feed::Feed;
 use crate::recovery::AseLog;
 use crate::safety::Safety;
@@ -11,7 +12,6 @@ use serde::Serialize;
 use serp_core::kinematics::Pose;
 use serp_core::params::{ParamError, ParamId, PlannerParams};
 use serp_core::reference::PathTracker;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 use tokio::sync::watch;
 
@@ -120,7 +120,8 @@ pub struct Status {
 #[derive(Debug)]
 pub struct ParamStore {
     params: Mutex<PlannerParams>,
-    version: AtomicU64,
+    /// Bumped on every change; a watch channel, so tasks can wait for changes.
+    version: watch::Sender<u64>,
 }
 
 impl ParamStore {
@@ -128,7 +129,7 @@ impl ParamStore {
     pub fn new(params: PlannerParams) -> Self {
         ParamStore {
             params: Mutex::new(params),
-            version: AtomicU64::new(0),
+            version: watch::channel(0).0,
         }
     }
 
@@ -139,7 +140,13 @@ impl ParamStore {
 
     /// Bumped on every change.
     pub fn version(&self) -> u64 {
-        self.version.load(Ordering::Acquire)
+        *self.version.borrow()
+    }
+
+    /// The version, to wait for changes with (`changed().await`); a burst of changes wakes
+    /// a waiter once.
+    pub fn subscribe(&self) -> watch::Receiver<u64> {
+        self.version.subscribe()
     }
 
     /// Applies `f` to a copy; keeps the result only if `f` succeeds (then bumps the
@@ -159,7 +166,7 @@ impl ParamStore {
         }
         if next != *guard {
             *guard = next;
-            self.version.fetch_add(1, Ordering::AcqRel);
+            self.version.send_modify(|v| *v += 1);
         }
         Ok(result)
     }
@@ -286,6 +293,9 @@ pub struct Shared {
     pub ase: AseLog,
     /// Global replanning (GCOT tasks).
     pub task: TaskBoard,
+    /// Where the live parameters are kept across restarts (`[params] state_file`), if
+    /// anywhere.
+    pub param_state: Option<ParamState>,
 }
 
 impl Shared {
@@ -316,6 +326,15 @@ impl Shared {
             events,
             ase: AseLog::default(),
             task: TaskBoard::default(),
+            param_state: None,
+        }
+    }
+
+    /// This state, keeping the live parameters in `state` (`[params]`).
+    pub fn with_param_state(self, state: Option<ParamState>) -> Self {
+        Shared {
+            param_state: state,
+            ..self
         }
     }
 

@@ -7,16 +7,18 @@
 //!
 //! The tests share a lock: each runs a real-time simulator and daemon.
 
+#[path = "support/sim_rig.rs"]
+mod sim_rig;
+
 use serde_json::{Value, json};
 use serp_llm::loopback::{LoopbackServer, ScriptedResponse};
-use serp_sim::runtime::{self, Link, Options};
-use serp_sim::scenario::Scenario;
-use serpd::config::{BaseConfig, Config, GcotConfig};
+use serpd::config::{Config, GcotConfig};
 use serpd::control_socket::{self, Request};
 use serpd::daemon::Daemon;
 use serpd::global_plan::TaskState;
 use serpd::state::Shared;
-use std::net::{SocketAddr, UdpSocket};
+use sim_rig::{checked, free_ports, repo, sim_config, simulator};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -29,55 +31,16 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::const_new(());
 /// of config/sim.toml (0.3) and the pose estimate's slack.
 const NEAR: f64 = 0.4;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// `N` distinct free UDP ports on 127.0.0.1.
-fn free_ports<const N: usize>() -> [SocketAddr; N] {
-    let held: Vec<UdpSocket> = (0..N)
-        .map(|_| UdpSocket::bind("127.0.0.1:0").unwrap())
-        .collect();
-    std::array::from_fn(|i| held[i].local_addr().unwrap())
-}
-
 /// config/sim.toml on fresh ports with GCOT at `gcot_url`.
 fn config(ports: &[SocketAddr; 5], socket: &Path, gcot_url: String, retries: u32) -> Config {
-    let text = std::fs::read_to_string(repo().join("config/sim.toml")).unwrap();
-    let mut config = Config::parse(&text, "config/sim.toml").unwrap();
-    if let BaseConfig::Agilex { bus, .. } = &mut config.base {
-        *bus = format!("udp://{},{}", ports[0], ports[1]);
-    }
-    config.perception.listen = ports[3];
-    config.operator.link = format!("udpout:{}", ports[4]);
-    config.operator.fs_gcs_timeout = 0.0;
-    config.safety.arm_at_start = true;
-    config.control_socket = socket.to_path_buf();
+    let mut config = sim_config(ports, socket);
     config.gcot = Some(GcotConfig {
         url: gcot_url,
         token_env: None,
         timeout_s: 2.0,
         retries,
     });
-    Config::parse(&config.to_toml(), "the test's configuration").unwrap()
-}
-
-/// The simulator on the corridor, talking to the daemon on `ports`.
-fn simulator(ports: &[SocketAddr; 5]) -> tokio::task::JoinHandle<()> {
-    let scenario = Scenario::load(repo().join("sim-hil/scenarios/corridor.toml")).unwrap();
-    let options = Options {
-        link: Link::Can(format!("udp://{},{}", ports[1], ports[0])),
-        feed: Some((ports[2], ports[3])),
-        rate: 200.0,
-        duration: None,
-        state_period: 1e6,
-        stdin_commands: false,
-    };
-    tokio::spawn(async move {
-        if let Err(e) = runtime::run(scenario, options).await {
-            panic!("simulator: {e}");
-        }
-    })
+    checked(config)
 }
 
 /// Runs `body` against a simulator and a daemon whose GCOT service is `server`.
