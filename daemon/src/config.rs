@@ -47,7 +47,11 @@
 //! fs_gcs_timeout = 5.0              # [s] GCS heartbeat lost → hold; 0 = off
 //!
 //! [safety]
-//! arm_at_start = false              # true only for the simulator: start armed
+//! arm_at_start = false              # start armed: only for a base on a virtual bus on this
+//!                                   # machine (the simulator): agilex on vcan* or on udp://
+//!                                   # with both addresses loopback, mavlink on a loopback
+//!                                   # udpin:/udpout:/tcpout: address; refused otherwise, so
+//!                                   # a crash-restart of a real robot never comes back armed
 //!
 //! [ase]                             # local replanning; thresholds and epochs: [mpc.ase]
 //! advisor = "offline"               # IL advisor: "offline" (rules) or "openai"
@@ -81,7 +85,7 @@ use serp_core::params::PlannerParams;
 use serp_core::toml_source::{Source, SourceError};
 use serp_core::vehicle::VehicleProfile;
 use serp_llm::OpenAiSettings;
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
 
 /// Where `serpd run` and `serpd check` look when no `--config` is given.
@@ -227,7 +231,9 @@ pub struct OperatorConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyConfig {
-    /// Start armed (for the simulator only; a real base waits for an explicit arm).
+    /// Start armed. Only for a base on a virtual bus on this machine (the simulator): the
+    /// check refuses it otherwise, since a real robot restarted after a crash would come back
+    /// armed; a real base waits for an explicit arm.
     pub arm_at_start: bool,
 }
 
@@ -453,6 +459,7 @@ impl Config {
             message: e.to_string(),
         })?;
         self.check_base()?;
+        self.check_safety()?;
         positive("perception.stale_after", self.perception.stale_after)?;
         positive("perception.range", self.perception.range)?;
         self.check_map()?;
@@ -583,6 +590,21 @@ impl Config {
         }
     }
 
+    fn check_safety(&self) -> Result<(), Invalid> {
+        if !self.safety.arm_at_start {
+            return Ok(());
+        }
+        virtual_base(&self.base).map_err(|why| {
+            invalid(
+                "safety.arm_at_start",
+                format!(
+                    "true only for the simulator, and {why}: a real robot restarted after a \
+                     crash would come back armed (arm it over MAVLink instead)"
+                ),
+            )
+        })
+    }
+
     fn check_map(&self) -> Result<(), Invalid> {
         let m = &self.map;
         positive("map.resolution", m.resolution)?;
@@ -643,6 +665,57 @@ impl Config {
     pub fn hash(&self) -> u64 {
         crate::dump::config_hash(self.to_toml().as_bytes())
     }
+}
+
+/// Whether `base` is on a virtual bus on this machine, where only a simulator can be: an
+/// agilex base on a `vcan*` interface or on `udp://` with both addresses loopback (a
+/// cannelloni link to another host may bridge to a real robot's CAN bus), a mavlink base on
+/// a loopback `udpin:`, `udpout:` or `tcpout:` address. Else why not.
+fn virtual_base(base: &BaseConfig) -> Result<(), String> {
+    use serp_hal::can::TransportSpec;
+    match base {
+        BaseConfig::Agilex { bus, .. } => match TransportSpec::parse(bus) {
+            Ok(TransportSpec::SocketCan(name)) if name.starts_with("vcan") => Ok(()),
+            Ok(TransportSpec::Udp { local, remote })
+                if is_loopback(local.ip()) && is_loopback(remote.ip()) =>
+            {
+                Ok(())
+            }
+            _ => Err(format!(
+                "base.bus {bus:?} is not a virtual bus on this machine (vcan*, or udp:// \
+                 with both addresses loopback)"
+            )),
+        },
+        BaseConfig::Mavlink { address, .. } if mavlink_on_loopback(address) => Ok(()),
+        BaseConfig::Mavlink { address, .. } => Err(format!(
+            "base.address {address:?} is not a loopback udpin:, udpout: or tcpout: address"
+        )),
+    }
+}
+
+/// Whether the MAVLink connection string `address` is `udpin:`, `udpout:` or `tcpout:` to a
+/// loopback host (`127.0.0.0/8`, `[::1]`, `localhost`).
+fn mavlink_on_loopback(address: &str) -> bool {
+    let Some(rest) = ["udpin:", "udpout:", "tcpout:"]
+        .iter()
+        .find_map(|scheme| address.strip_prefix(scheme))
+    else {
+        return false;
+    };
+    let Some((host, port)) = rest.rsplit_once(':') else {
+        return false;
+    };
+    let host = host
+        .strip_prefix('[')
+        .and_then(|h| h.strip_suffix(']'))
+        .unwrap_or(host);
+    let loopback = host == "localhost" || host.parse().is_ok_and(is_loopback);
+    loopback && port.parse::<u16>().is_ok()
+}
+
+/// Whether `ip` is a loopback address (IPv4-mapped IPv6 ones too).
+fn is_loopback(ip: IpAddr) -> bool {
+    ip.to_canonical().is_loopback()
 }
 
 fn positive(key: &str, value: f64) -> Result<(), Invalid> {
@@ -798,6 +871,64 @@ mod tests {
             e.field == "ase.openai" && e.message.contains("ftp://x"),
             "{e}"
         );
+    }
+
+    /// Profile `name` armed at start with its line `from` replaced by each of `ok` (which
+    /// must load) and each of `bad` (refused at `safety.arm_at_start`, naming `key`).
+    fn arming(name: &str, from: &str, ok: &[&str], bad: &[&str], key: &str) {
+        let (text, _) = profile(name);
+        assert!(text.contains(from), "{from}");
+        let armed = |to: &str| {
+            let edited = text.replacen(from, to, 1).replacen(
+                "arm_at_start = false",
+                "arm_at_start = true",
+                1,
+            );
+            Config::parse(&edited, "x.toml")
+        };
+        for to in ok {
+            armed(to).unwrap_or_else(|e| panic!("{to}: {e}"));
+        }
+        for to in bad {
+            let e = armed(to).unwrap_err();
+            assert_eq!(e.field, "safety.arm_at_start", "{to}: {e}");
+            assert!(e.message.contains("come back armed"), "{to}: {e}");
+            assert!(e.message.contains(key), "{to}: {e}");
+            let line = line_of(&text, "arm_at_start = false");
+            assert_eq!(e.line, Some(line), "{to}: {e}");
+        }
+    }
+
+    #[test]
+    fn arm_at_start_is_refused_unless_the_base_is_on_a_virtual_bus_here() {
+        let bus = "bus = \"can_agilex\"";
+        let ok = [
+            "bus = \"vcan0\"",
+            "bus = \"vcan1\"",
+            "bus = \"udp://127.0.0.1:20000,127.0.0.1:20001\"",
+            "bus = \"udp://[::1]:20000,[::1]:20001\"",
+        ];
+        let bad = [
+            bus,
+            "bus = \"can0\"",
+            "bus = \"udp://127.0.0.1:20000,192.168.1.20:20000\"",
+            "bus = \"udp://0.0.0.0:20000,127.0.0.1:20001\"",
+        ];
+        arming("hunter2.toml", bus, &ok, &bad, "base.bus");
+        let address = "address = \"serial:/dev/ttyFC0:921600\"";
+        let ok = [
+            "address = \"udpin:127.0.0.1:14551\"",
+            "address = \"udpout:127.0.0.2:14551\"",
+            "address = \"tcpout:localhost:5760\"",
+            "address = \"tcpout:[::1]:5760\"",
+        ];
+        let bad = [
+            address,
+            "address = \"udpin:0.0.0.0:14551\"",
+            "address = \"udpout:10.0.0.7:14551\"",
+            "address = \"tcpin:127.0.0.1:5760\"",
+        ];
+        arming("ardupilot-rover.toml", address, &ok, &bad, "base.address");
     }
 
     #[test]
