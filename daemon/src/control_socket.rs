@@ -6,12 +6,15 @@
 //!
 //! | request | reply |
 //! |---|---|
-//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}, "task":{…}}` |
+//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}, "task":{…}, "params_state":{…}, "events":[…]}` |
 //! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}, "ase_history":[episodes]}` |
 //! | `{"cmd":"set_params","values":[["MPC_ETA", 1.5], …]}` | `{"ok":true}` — all or nothing |
 //! | `{"cmd":"save_params"}` | `{"ok":true,"file":"…","version":N}` — the live parameters written to `[params] state_file` ([`crate::param_state`]) |
 //! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true}` |
 //! | `{"cmd":"task","instruction":"…"}` | `{"ok":true,"session":"…"}` — GCOT plans it ([`crate::global_plan`]) |
+//!
+//! `status`'s `events` are the last 16 events, oldest first, as `{severity, text}` with the
+//! whole text (a STATUSTEXT carries its first 50 bytes).
 //!
 //! `status`'s `params_state` is `null` without `[params] state_file`, else `{file, persist,
 //! version, saves, last_error}`: the version last saved and how many saves were made.
@@ -156,6 +159,7 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
             "ase": shared.ase.episodes().last(),
             "task": shared.task.report(),
             "params_state": shared.param_state.as_ref().map(ParamState::report),
+            "events": shared.events.recent(),
         }),
         Request::Params => json!({
             "robot_id": shared.robot_id,
@@ -283,12 +287,30 @@ pub async fn request(path: &Path, request: &Request) -> Result<Value, ClientErro
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::events::Events;
+    use crate::events::{Events, Severity};
     use serp_core::params::PlannerParams;
 
     fn shared() -> Shared {
         let (events, _rx) = Events::new(16);
         Shared::new("r".into(), 0, PlannerParams::default(), false, events)
+    }
+
+    #[test]
+    fn status_shows_the_last_events_with_their_whole_text() {
+        let shared = shared();
+        let long = format!(
+            "GCOT plan failed: {}",
+            "no route to the kitchen; ".repeat(4)
+        );
+        shared
+            .events
+            .emit(Severity::Warning, format_args!("{long}"));
+        let status = answer(&Request::Status, &shared, Health::Ready);
+        assert_eq!(
+            status["events"],
+            json!([{"severity": "warning", "text": long.as_str()}])
+        );
+        assert!(long.len() > crate::events::STATUSTEXT_LEN);
     }
 
     #[test]
@@ -298,6 +320,7 @@ mod tests {
         assert!(why.contains("[params] state_file = "), "{why}");
         let status = answer(&Request::Status, &shared(), Health::Ready);
         assert!(status["params_state"].is_null(), "{status}");
+        assert_eq!(status["events"], json!([]), "{status}");
         let wire: Request = serde_json::from_str(r#"{"cmd":"save_params"}"#).unwrap();
         assert_eq!(wire, Request::SaveParams);
     }

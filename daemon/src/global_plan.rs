@@ -706,7 +706,7 @@ mod tests {
 
     fn texts(rx: &mut Receiver<Event>) -> Vec<String> {
         std::iter::from_fn(|| rx.try_recv().ok())
-            .map(|e| e.text.to_string())
+            .map(|e| e.text().to_string())
             .collect()
     }
 

@@ -548,6 +548,6 @@ fn statustext(event: &Event) -> MavMessage {
     };
     MavMessage::STATUSTEXT(STATUSTEXT_DATA {
         severity,
-        text: event.text.as_str().into(),
+        text: event.statustext().into(),
     })
 }

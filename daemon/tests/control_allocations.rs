@@ -1,7 +1,8 @@
 //! The whole control tick allocates nothing of its own: perception copy, pose estimate, path
 //! reference, MPC, safety gate and status, over 100 ticks of a robot driving a walled
 //! corridor with a fresh scan every 5th tick. The only allocations are clarabel's one per QP
-//! solve (pinned in core/tests/allocations.rs), so the count must equal the solves made.
+//! solve (pinned in core/tests/allocations.rs), so the count must equal the solves made. An
+//! event the tick emits allocates nothing either.
 
 #[path = "../../core/tests/support/counting_alloc.rs"]
 mod counting_alloc;
@@ -18,7 +19,7 @@ use serp_core::reference::PathTracker;
 use serp_core::vehicle::VehicleProfile;
 use serpd::config::{ControlConfig, PerceptionConfig};
 use serpd::control::ControlLoop;
-use serpd::events::Events;
+use serpd::events::{Events, Severity};
 use serpd::recovery::AseParts;
 use serpd::state::{Goal, NavKind, Shared};
 use std::sync::Arc;
@@ -111,4 +112,28 @@ async fn a_control_tick_allocates_only_clarabels_one_per_solve() {
         "one clarabel allocation per solve, nothing else"
     );
     assert_eq!(base.stops(), 0, "no stop frame while driving normally");
+}
+
+/// An event the tick emits (a failure with a long text, as ASE's and the base's are) keeps
+/// its whole text, goes into the recent list (wrapping) and onto the link's queue without a
+/// heap allocation.
+#[test]
+fn emitting_an_event_allocates_nothing() {
+    let (events, mut rx) = Events::new(64);
+    let long = "the door at 4.3 m is 0.98 m wide: ".repeat(8);
+    for i in 0..20 {
+        let ((), n) = counted(|| {
+            events.emit(
+                Severity::Warning,
+                format_args!("ASE {i}: {long} q{:.2}", 1.13),
+            )
+        });
+        assert_eq!(n, 0, "event {i}");
+    }
+    let first = rx.try_recv().unwrap();
+    assert_eq!(
+        first.text().len(),
+        serpd::events::TEXT_LEN,
+        "kept whole, up to TEXT_LEN"
+    );
 }
