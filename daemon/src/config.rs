@@ -26,6 +26,8 @@
 //!
 //! [perception]                      # required
 //! listen = "0.0.0.0:20010"          # UDP address the perception feed (SRPF) arrives on
+//! source = "127.0.0.1:20011"        # required: the only sender accepted (port 0 = any port
+//!                                   # of that address); others are counted and dropped
 //! stale_after = 0.5                 # [s] no perception this long → stop
 //! range = 8.0                       # [m] scan points beyond this are ignored
 //!
@@ -179,6 +181,11 @@ pub struct ParamsConfig {
 pub struct PerceptionConfig {
     /// UDP address the SRPF datagrams arrive on.
     pub listen: SocketAddr,
+    /// The only address datagrams are accepted from (port 0: any port of that address), so
+    /// that no other program can forge the robot's pose. Required; an `Option` only so that
+    /// its absence gets an error saying why ([`Config::parse`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<SocketAddr>,
     /// Perception older than this stops the robot [s].
     #[serde(default = "default_stale_after")]
     pub stale_after: f64,
@@ -460,6 +467,7 @@ impl Config {
         })?;
         self.check_base()?;
         self.check_safety()?;
+        self.check_perception_source()?;
         positive("perception.stale_after", self.perception.stale_after)?;
         positive("perception.range", self.perception.range)?;
         self.check_map()?;
@@ -587,6 +595,22 @@ impl Config {
                 }
                 positive("base.startup_timeout", *startup_timeout)
             }
+        }
+    }
+
+    fn check_perception_source(&self) -> Result<(), Invalid> {
+        match self.perception.source {
+            None => Err(invalid(
+                "perception.source",
+                "missing: name the address the perception feed comes from, e.g. \
+                 \"127.0.0.1:20011\" (port 0: any port of that address); datagrams from any \
+                 other sender are dropped, so no other program can forge the robot's pose",
+            )),
+            Some(source) if source.ip().is_unspecified() => Err(invalid(
+                "perception.source",
+                format!("{source}: no datagram comes from an unspecified address"),
+            )),
+            Some(_) => Ok(()),
         }
     }
 
@@ -929,6 +953,23 @@ mod tests {
             "address = \"tcpin:127.0.0.1:5760\"",
         ];
         arming("ardupilot-rover.toml", address, &ok, &bad, "base.address");
+    }
+
+    #[test]
+    fn the_perception_source_is_required_and_names_a_sender() {
+        let (text, _) = profile("hunter2.toml");
+        let config = Config::parse(&text, "h.toml").unwrap();
+        assert_eq!(
+            config.perception.source,
+            Some("127.0.0.1:0".parse().unwrap())
+        );
+        let line = text.lines().find(|l| l.starts_with("source = ")).unwrap();
+        let e = error(line, "");
+        assert_eq!(e.field, "perception.source", "{e}");
+        assert!(e.message.contains("forge the robot's pose"), "{e}");
+        let e = error(line, "source = \"0.0.0.0:20011\"");
+        assert_eq!(e.field, "perception.source", "{e}");
+        assert_eq!(e.line, Some(line_of(&text, "source = ")), "{e}");
     }
 
     #[test]

@@ -6,12 +6,16 @@
 //!
 //! | request | reply |
 //! |---|---|
-//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}, "task":{…}, "params_state":{…}, "events":[…]}` |
+//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "ase":{last episode}, "task":{…}, "params_state":{…}, "events":[…], "perception":{…}}` |
 //! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}, "ase_history":[episodes]}` |
 //! | `{"cmd":"set_params","values":[["MPC_ETA", 1.5], …]}` | `{"ok":true}` — all or nothing |
 //! | `{"cmd":"save_params"}` | `{"ok":true,"file":"…","version":N}` — the live parameters written to `[params] state_file` ([`crate::param_state`]) |
 //! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true}` |
 //! | `{"cmd":"task","instruction":"…"}` | `{"ok":true,"session":"…"}` — GCOT plans it ([`crate::global_plan`]) |
+//!
+//! `status`'s `perception` counts the perception feed's datagrams: `received`, and the
+//! dropped ones — `foreign` (not from `perception.source`), `malformed`, `out_of_sequence`
+//! ([`crate::perception_feed`]).
 //!
 //! `status`'s `events` are the last 16 events, oldest first, as `{severity, text}` with the
 //! whole text (a STATUSTEXT carries its first 50 bytes).
@@ -160,6 +164,7 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
             "task": shared.task.report(),
             "params_state": shared.param_state.as_ref().map(ParamState::report),
             "events": shared.events.recent(),
+            "perception": shared.feed.counters(),
         }),
         Request::Params => json!({
             "robot_id": shared.robot_id,
@@ -321,6 +326,8 @@ mod tests {
         let status = answer(&Request::Status, &shared(), Health::Ready);
         assert!(status["params_state"].is_null(), "{status}");
         assert_eq!(status["events"], json!([]), "{status}");
+        let counters = json!({"received": 0, "foreign": 0, "malformed": 0, "out_of_sequence": 0});
+        assert_eq!(status["perception"], counters, "{status}");
         let wire: Request = serde_json::from_str(r#"{"cmd":"save_params"}"#).unwrap();
         assert_eq!(wire, Request::SaveParams);
     }

@@ -14,7 +14,7 @@ use crate::navigator::Navigator;
 use crate::operator::{self, Identity, Link, LinkConfig};
 use crate::param_memory::ParamMemory;
 use crate::param_state::{self, ParamState};
-use crate::perception_feed;
+use crate::perception_feed::{self, Gate};
 use crate::recovery::{AseParts, BoxedAdvisor};
 use crate::safety::StopReason;
 use crate::state::Shared;
@@ -108,6 +108,14 @@ impl Daemon {
         let feed = UdpSocket::bind(listen)
             .await
             .map_err(|e| RunError::Io(format!("perception.listen {listen}: {e}")))?;
+        let source = config
+            .perception
+            .source
+            .ok_or_else(|| RunError::Setup("perception.source is not set".into()))?;
+        let gate = Gate::new(
+            source,
+            Duration::from_secs_f64(config.perception.stale_after),
+        );
         let base = Arc::new(start_base(&config).await?);
         info!(robot = %config.robot_id, "base ready");
         let (events, events_rx) = Events::new(256);
@@ -165,7 +173,7 @@ impl Daemon {
         let halt = stopped.clone();
         tasks.spawn_blocking(move || on_own_thread("control loop", control.run(halt)));
         tasks.spawn_blocking(move || on_own_thread("navigator", navigator.run(stopped)));
-        tasks.spawn(perception(feed, shared.clone()));
+        tasks.spawn(perception(feed, shared.clone(), gate));
         if let Some(client) = gcot {
             let s = shared.clone();
             tasks.spawn(async move {
@@ -240,8 +248,8 @@ fn on_own_thread(name: &'static str, task: impl Future<Output = ()>) -> &'static
     name
 }
 
-async fn perception(socket: UdpSocket, shared: Arc<Shared>) -> &'static str {
-    perception_feed::receive(socket, shared).await;
+async fn perception(socket: UdpSocket, shared: Arc<Shared>, gate: Gate) -> &'static str {
+    perception_feed::receive(socket, shared, gate).await;
     "perception feed"
 }
 

@@ -52,6 +52,7 @@ async fn a_control_tick_allocates_only_clarabels_one_per_solve() {
     let base = Arc::new(RecordingBase::new());
     let perception = PerceptionConfig {
         listen: "127.0.0.1:0".parse().unwrap(),
+        source: Some("127.0.0.1:0".parse().unwrap()),
         stale_after: 0.5,
         range: 8.0,
     };

@@ -123,6 +123,10 @@ fn config_text(setup: &Setup, ports: &[u16], socket: &Path) -> String {
             format!("listen = \"127.0.0.1:{}\"", ports[3]),
         ),
         (
+            "source = \"127.0.0.1:20011\"",
+            format!("source = \"127.0.0.1:{}\"", ports[2]),
+        ),
+        (
             "link = \"udpout:127.0.0.1:14550\"",
             format!("link = \"udpout:127.0.0.1:{}\"", ports[4]),
         ),

@@ -204,7 +204,7 @@ pub async fn run(options: Options, mut tap: EventTap) -> Result<Outcome, DemoErr
         &wires,
         &tracker,
         &outcome,
-        &shared.status(),
+        (&shared.status(), shared.feed.counters()),
         &plot_path,
     );
     write_outputs(&options.report, &plot_path, &report, &tracker)?;

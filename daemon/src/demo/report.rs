@@ -8,6 +8,7 @@ use super::track::Tracker;
 use super::wiring::Wires;
 use super::{DemoError, Outcome, say};
 use crate::dump::write_atomic;
+use crate::perception_feed::FeedCounters;
 use crate::state::Status;
 use serde::Serialize;
 use std::fmt;
@@ -87,6 +88,7 @@ pub(super) struct Report {
     goal: Option<[f64; 2]>,
     /// How the run ended ([`Outcome`]'s text).
     outcome: String,
+    /// Judged on serp-sim's ground truth (see `Tracker::at_goal`).
     reached: bool,
     collided: bool,
     /// From the daemon taking the goal to the vehicle standing at it [s].
@@ -121,6 +123,9 @@ struct DaemonFigures {
     failed_solves: u64,
     tick_p99_ms: f64,
     jitter_p99_ms: f64,
+    /// The perception feed's datagrams: received, and dropped as foreign, malformed or out
+    /// of sequence.
+    perception: FeedCounters,
 }
 
 impl Report {
@@ -129,7 +134,7 @@ impl Report {
         wires: &Wires,
         tracker: &Tracker,
         outcome: &Outcome,
-        status: &Status,
+        (status, perception): (&Status, FeedCounters),
         plot: &Path,
     ) -> Report {
         Report {
@@ -153,6 +158,7 @@ impl Report {
                 failed_solves: status.failed_solves,
                 tick_p99_ms: milli(status.tick_p99_ms),
                 jitter_p99_ms: milli(status.late_p99_ms),
+                perception,
             },
             events: tracker.events.clone(),
             plot: plot.display().to_string(),

@@ -224,7 +224,10 @@ impl Tracker {
         }
     }
 
-    /// The daemon took a goal and let it go, and the vehicle stands still at it.
+    /// The daemon took a goal and let it go, and the vehicle stands still at it. Where it is
+    /// and whether it moves is serp-sim's ground truth, never the daemon's belief: a daemon
+    /// fooled about its pose (a forged perception datagram) lets the goal go away from it,
+    /// and that is no success.
     fn at_goal(&self, truth: &Truth, status: &Status) -> bool {
         let near = self
             .goal
@@ -317,6 +320,36 @@ mod tests {
         assert!(clearance.min < side, "the box is nearer: {}", clearance.min);
         clearance.update(0.2, Pose::new(2.0, 1.0, 0.0));
         assert_eq!(clearance.min, 0.0, "through the wall");
+    }
+
+    #[test]
+    fn the_goal_counts_as_reached_on_the_ground_truth_not_on_the_daemon_s_word() {
+        let setup = corridor(&[]);
+        let goal = setup.goal.unwrap();
+        let mut tracker = Tracker::new(&setup, 0.3).unwrap();
+        let (events, _rx) = crate::events::Events::new(4);
+        let shared = Shared::new("r".into(), 0, Default::default(), true, events);
+        let truth = |t: f64, x: f64, speed: f64| Truth {
+            t,
+            pose: [x, 0.0, 0.0],
+            speed,
+            collided: false,
+        };
+        let says = |mode: Mode, goal: Option<Goal>| {
+            let mut s = crate::state::lock(&shared.status);
+            (s.mode, s.goal) = (mode, goal);
+        };
+        says(Mode::Navigate, Some(goal));
+        assert_eq!(tracker.on_truth(truth(1.0, 5.0, 0.8), &shared), None);
+        // The daemon believes it arrived (a forged pose at the goal) and holds 11 m short.
+        says(Mode::Hold, None);
+        assert_eq!(tracker.on_truth(truth(2.0, 5.0, 0.0), &shared), None);
+        assert_eq!(tracker.on_truth(truth(3.0, 5.0, 0.0), &shared), None);
+        // Standing at the goal, but still rolling: not yet.
+        assert_eq!(tracker.on_truth(truth(4.0, goal.x, 0.2), &shared), None);
+        let reached = tracker.on_truth(truth(5.0, goal.x - 0.1, 0.0), &shared);
+        assert_eq!(reached, Some(Outcome::Reached));
+        assert_eq!(tracker.time_to_goal(), Some(4.0));
     }
 
     #[test]

@@ -111,7 +111,8 @@ fn free_ports<const N: usize>() -> io::Result<[SocketAddr; N]> {
     Ok(ports)
 }
 
-/// The daemon's configuration: the embedded `config/sim.toml` with this run's wires, the
+/// The daemon's configuration: the embedded `config/sim.toml` with this run's wires (the
+/// perception feed pinned to serp-sim's end of it), the
 /// operator link `gcs`, the control socket `socket`, armed at start, no GCS failsafe, the
 /// scenario's vehicle, and a map that covers the scenario. Checked as a file would be.
 pub(super) fn daemon_config(
@@ -126,6 +127,7 @@ pub(super) fn daemon_config(
         *bus = wires.daemon_bus();
     }
     config.perception.listen = wires.feed_daemon;
+    config.perception.source = Some(wires.feed_sim);
     config.operator.link = gcs.to_owned();
     config.operator.fs_gcs_timeout = 0.0;
     config.safety.arm_at_start = true;
@@ -162,6 +164,11 @@ mod tests {
         assert_eq!(wires.sim_bus(), "udp://127.0.0.1:4001,127.0.0.1:4000");
         assert_eq!(wires.sim_feed(), "udp://127.0.0.1:4002,127.0.0.1:4003");
         assert_eq!(c.perception.listen, at(4003));
+        assert_eq!(
+            c.perception.source,
+            Some(at(4002)),
+            "serp-sim's end of --feed"
+        );
         assert_eq!(c.operator.link, "udpout:127.0.0.1:9999");
         assert_eq!(c.operator.fs_gcs_timeout, 0.0);
         assert!(c.safety.arm_at_start);

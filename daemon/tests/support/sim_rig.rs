@@ -31,6 +31,7 @@ pub fn sim_config(ports: &[SocketAddr; 5], socket: &Path) -> Config {
         *bus = format!("udp://{},{}", ports[0], ports[1]);
     }
     config.perception.listen = ports[3];
+    config.perception.source = Some(ports[2]);
     config.operator.link = format!("udpout:{}", ports[4]);
     config.operator.fs_gcs_timeout = 0.0;
     config.safety.arm_at_start = true;
