@@ -29,6 +29,13 @@
 //!
 //! Every failure is `{"error": "…"}`; a malformed line gets one too and the connection stays
 //! usable. Lines longer than [`MAX_LINE`] close the connection.
+//!
+//! Limits ([`Limits`]): at most [`MAX_CONNECTIONS`] connections at once — one more gets an
+//! `{"error": "too many connections …"}` line and is closed —, and a connection that sends no
+//! whole request line for [`IDLE_TIMEOUT`] gets `{"error": "idle …"}` and is closed. A failed
+//! `accept` (out of file descriptors: EMFILE, ENFILE; a connection aborted: ECONNABORTED; any
+//! other) does not end the daemon: the server waits [`ACCEPT_BACKOFF`] and accepts again,
+//! logging at most once a second how many failed meanwhile.
 
 use crate::global_plan;
 use crate::param_state::ParamState;
@@ -41,13 +48,41 @@ use std::io;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{UnixListener, UnixStream};
-use tokio::sync::watch;
+use tokio::sync::{Semaphore, watch};
+use tokio::time::Instant;
 use tracing::warn;
 
 /// Longest request line accepted [bytes].
 pub const MAX_LINE: usize = 64 * 1024;
+/// Most connections served at once.
+pub const MAX_CONNECTIONS: usize = 16;
+/// A connection without a whole request line for this long is closed.
+pub const IDLE_TIMEOUT: Duration = Duration::from_secs(30);
+/// Wait after a failed `accept` before the next one.
+pub const ACCEPT_BACKOFF: Duration = Duration::from_millis(100);
+/// Failed `accept`s are logged at most once in this period.
+const ACCEPT_LOG_PERIOD: Duration = Duration::from_secs(1);
+
+/// How much of the daemon one local client can hold.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    /// Most connections served at once.
+    pub max_connections: usize,
+    /// A connection without a whole request line for this long is closed.
+    pub idle_timeout: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_connections: MAX_CONNECTIONS,
+            idle_timeout: IDLE_TIMEOUT,
+        }
+    }
+}
 
 /// A request on the control socket.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -101,35 +136,105 @@ pub async fn bind(path: &Path) -> io::Result<UnixListener> {
     Ok(listener)
 }
 
-/// Serves connections until the listener fails; each connection in its own task.
+/// Serves connections for good with the default [`Limits`]; each connection in its own task.
 pub async fn serve(listener: UnixListener, shared: Arc<Shared>, health: watch::Receiver<Health>) {
+    serve_with(listener, shared, health, Limits::default()).await;
+}
+
+/// Serves connections for good within `limits` (see the module doc).
+pub async fn serve_with(
+    listener: UnixListener,
+    shared: Arc<Shared>,
+    health: watch::Receiver<Health>,
+    limits: Limits,
+) {
+    let slots = Arc::new(Semaphore::new(limits.max_connections));
+    let mut failures = AcceptFailures::default();
     loop {
         match listener.accept().await {
-            Ok((stream, _)) => {
-                tokio::spawn(connection(stream, shared.clone(), health.clone()));
-            }
+            Ok((stream, _)) => match slots.clone().try_acquire_owned() {
+                Ok(slot) => {
+                    let (s, h) = (shared.clone(), health.clone());
+                    tokio::spawn(async move {
+                        connection(stream, s, h, limits.idle_timeout).await;
+                        drop(slot);
+                    });
+                }
+                Err(_) => {
+                    let why = format!(
+                        "too many connections (at most {}): try again later",
+                        limits.max_connections
+                    );
+                    // A fresh socket's buffer takes one line; nothing waits on this client.
+                    let _ = stream.try_write(error_line(&why).as_bytes());
+                }
+            },
             Err(e) => {
-                warn!(error = %e, "control socket accept failed");
-                return;
+                failures.note(&e);
+                tokio::time::sleep(ACCEPT_BACKOFF).await;
             }
         }
     }
 }
 
-async fn connection(stream: UnixStream, shared: Arc<Shared>, health: watch::Receiver<Health>) {
+/// Failed `accept`s not yet logged, and when the last log line was.
+#[derive(Default)]
+struct AcceptFailures {
+    unlogged: u64,
+    logged_at: Option<Instant>,
+}
+
+impl AcceptFailures {
+    /// Counts failure `e`; logs it with the count if nothing was logged for a period.
+    fn note(&mut self, e: &io::Error) {
+        self.unlogged += 1;
+        if self
+            .logged_at
+            .is_none_or(|at| at.elapsed() >= ACCEPT_LOG_PERIOD)
+        {
+            warn!(
+                error = %e,
+                failures = self.unlogged,
+                "control socket: accept failed; accepting again every {} ms",
+                ACCEPT_BACKOFF.as_millis()
+            );
+            self.unlogged = 0;
+            self.logged_at = Some(Instant::now());
+        }
+    }
+}
+
+/// `{"error": why}` and a newline.
+fn error_line(why: &str) -> String {
+    let mut line = json!({ "error": why }).to_string();
+    line.push('\n');
+    line
+}
+
+async fn connection(
+    stream: UnixStream,
+    shared: Arc<Shared>,
+    health: watch::Receiver<Health>,
+    idle_timeout: Duration,
+) {
     let (read, mut write) = stream.into_split();
     let mut lines = BufReader::new(read);
     let mut line = String::new();
     loop {
         line.clear();
-        match (&mut lines)
-            .take(MAX_LINE as u64)
-            .read_line(&mut line)
-            .await
-        {
-            Ok(0) | Err(_) => return,
-            Ok(_) if !line.ends_with('\n') && line.len() >= MAX_LINE => return,
-            Ok(_) => {}
+        let mut limited = (&mut lines).take(MAX_LINE as u64);
+        match tokio::time::timeout(idle_timeout, limited.read_line(&mut line)).await {
+            Err(_) => {
+                let why = format!(
+                    "idle: no whole request line for {} s; closed",
+                    idle_timeout.as_secs_f64()
+                );
+                let _ = write.try_write(error_line(&why).as_bytes());
+                return;
+            }
+            Ok(Ok(0) | Err(_)) => return,
+            Ok(Ok(_)) if !line.ends_with('\n') && line.len() >= MAX_LINE => return,
+            Ok(Ok(_)) => {}
         }
         let reply = match serde_json::from_str::<Request>(line.trim()) {
             // A save waits for the disk: on the blocking pool, not on this worker.
@@ -294,10 +399,111 @@ mod tests {
     use super::*;
     use crate::events::{Events, Severity};
     use serp_core::params::PlannerParams;
+    use tokio::io::AsyncBufReadExt;
 
     fn shared() -> Shared {
         let (events, _rx) = Events::new(16);
         Shared::new("r".into(), 0, PlannerParams::default(), false, events)
+    }
+
+    /// A control socket in `dir` served within `limits` for a daemon at rest.
+    async fn serving(dir: &Path, limits: Limits) -> PathBuf {
+        let path = dir.join("serpd.sock");
+        let listener = bind(&path).await.unwrap();
+        let health = watch::channel(Health::Ready).1;
+        tokio::spawn(serve_with(listener, Arc::new(shared()), health, limits));
+        path
+    }
+
+    /// Reads lines from `stream` until it closes (within 5 s).
+    async fn rest_of(stream: UnixStream) -> Vec<String> {
+        let mut lines = BufReader::new(stream).lines();
+        let mut seen = Vec::new();
+        let until_closed = async {
+            while let Ok(Some(line)) = lines.next_line().await {
+                seen.push(line);
+            }
+        };
+        tokio::time::timeout(Duration::from_secs(5), until_closed)
+            .await
+            .expect("the server closed the connection");
+        seen
+    }
+
+    /// Sends a status request on `stream` and reads the reply line.
+    async fn status_on(stream: &mut BufReader<UnixStream>) -> Value {
+        stream
+            .get_mut()
+            .write_all(b"{\"cmd\":\"status\"}\n")
+            .await
+            .unwrap();
+        let mut line = String::new();
+        stream.read_line(&mut line).await.unwrap();
+        serde_json::from_str(&line).unwrap()
+    }
+
+    #[tokio::test]
+    async fn one_connection_over_the_cap_gets_an_error_line_and_is_closed() {
+        let dir = tempfile::tempdir().unwrap();
+        let limits = Limits {
+            max_connections: 2,
+            ..Limits::default()
+        };
+        let path = serving(dir.path(), limits).await;
+        let mut held = Vec::new();
+        for _ in 0..2 {
+            let mut stream = BufReader::new(UnixStream::connect(&path).await.unwrap());
+            assert_eq!(status_on(&mut stream).await["robot_id"], "r");
+            held.push(stream);
+        }
+        let over = UnixStream::connect(&path).await.unwrap();
+        let lines = rest_of(over).await;
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert!(
+            lines[0].contains("too many connections (at most 2)"),
+            "{lines:?}"
+        );
+        // The two held are still served; once one goes, its slot is free again.
+        assert_eq!(status_on(&mut held[1]).await["robot_id"], "r");
+        drop(held.remove(0));
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            let reply = request(&path, &Request::Status).await;
+            if reply.is_ok() {
+                break;
+            }
+            assert!(Instant::now() < deadline, "no slot freed: {reply:?}");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_connection_without_a_whole_line_for_the_idle_timeout_is_closed() {
+        let dir = tempfile::tempdir().unwrap();
+        let idle_timeout = Duration::from_millis(300);
+        let limits = Limits {
+            idle_timeout,
+            ..Limits::default()
+        };
+        let path = serving(dir.path(), limits).await;
+        let silent = UnixStream::connect(&path).await.unwrap();
+        let mut partial = UnixStream::connect(&path).await.unwrap();
+        partial.write_all(b"{\"cmd\":").await.unwrap();
+        // Requests more often than the timeout keep a connection open past it.
+        let mut busy = BufReader::new(UnixStream::connect(&path).await.unwrap());
+        let started = Instant::now();
+        while started.elapsed() < 3 * idle_timeout {
+            assert_eq!(status_on(&mut busy).await["robot_id"], "r");
+            tokio::time::sleep(idle_timeout / 4).await;
+        }
+        for stream in [silent, partial] {
+            let lines = rest_of(stream).await;
+            assert_eq!(lines.len(), 1, "{lines:?}");
+            assert!(
+                lines[0].contains("idle: no whole request line for 0.3 s"),
+                "{lines:?}"
+            );
+        }
     }
 
     #[test]
