@@ -4,7 +4,8 @@
 //! simulator; `serpd memory …` ([`memory_cli`]) fills the parameter memory from simulated
 //! drives ([`memorize`], on a [`course`]) and field dumps ([`memory_import`]) and lists it
 //! ([`memory_list`]). Tasks: the [`control`] loop (50 Hz), the navigator (global path), the operator
-//! link (MAVLink), the perception feed receiver and the base watcher; they share
+//! link (MAVLink), the perception feed receiver, the base watcher and, with `[params]
+//! persist`, the parameter persister ([`param_state`]); they share
 //! [`state::Shared`]. Motion reaches the base only through [`safety::Safety`]. With `[gcot]`,
 //! [`global_plan`] turns tasks into goals and replans when local recovery is exhausted.
 

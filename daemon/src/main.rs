@@ -2,7 +2,8 @@
 //!
 //! ```text
 //! serpd run   [--config /etc/serpd/serpd.toml] [--log-format text|json]
-//! serpd check [--config PATH]      validate and print the effective configuration
+//! serpd check [--config PATH]      validate and print the effective configuration, and
+//!                                  the values a start takes from [params] state_file
 //! serpd status [--config PATH]     the running daemon's status (JSON)
 //! serpd goal X Y [YAW] [--config PATH]
 //! serpd task "INSTRUCTION" [--config PATH]   plan it with the GCOT service ([gcot]), drive it
@@ -72,7 +73,8 @@ enum Command {
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
     },
-    /// Validate the configuration and print the effective values.
+    /// Validate the configuration and print the effective values (and which parameters a
+    /// start takes from `[params] state_file`).
     Check {
         /// Configuration file.
         #[arg(long, default_value = config::DEFAULT_PATH)]

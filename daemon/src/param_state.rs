@@ -203,6 +203,8 @@ pub struct ParamState {
     persist: bool,
     /// Held for the whole of a save, so saves never interleave and the last one has the
     /// newest values.
+    writing: Mutex<()>,
+    /// Updated after each save; never held across one, so `status` does not wait for a disk.
     saved: Mutex<Saved>,
 }
 
@@ -224,6 +226,7 @@ impl ParamState {
         config.state_file.as_ref().map(|file| ParamState {
             file: file.clone(),
             persist: config.persist,
+            writing: Mutex::new(()),
             saved: Mutex::new(Saved::default()),
         })
     }
@@ -251,7 +254,7 @@ impl ParamState {
     /// and returns the version saved. Blocks for the write and the fsyncs: call it off the
     /// async workers.
     pub fn save(&self, shared: &Shared) -> Result<u64, DumpError> {
-        let mut saved = lock(&self.saved);
+        let _writing = lock(&self.writing);
         // The version first: the values read after it are at least that new.
         let version = shared.params.version();
         let params = shared.params.get();
@@ -263,6 +266,7 @@ impl ParamState {
             ase_history: &history,
         };
         let written = dump::write_atomic(&self.file, dump::to_parm(&params, &info).as_bytes());
+        let mut saved = lock(&self.saved);
         match &written {
             Ok(()) => {
                 saved.version = Some(version);
