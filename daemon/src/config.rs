@@ -19,8 +19,15 @@
 //!
 //! [mpc]                             # optional: planner parameters (the parameter table)
 //!
+//! [params]                          # optional: live parameters kept across restarts
+//! # state_file = "/var/lib/serpd/params.parm"   # `serpd params save` writes the live values
+//!                                   # there (a checked .parm); read at start over [mpc]; off if unset
+//! persist = false                   # true: also save every applied change (≤ once a second)
+//!
 //! [perception]                      # required
 //! listen = "0.0.0.0:20010"          # UDP address the perception feed (SRPF) arrives on
+//! source = "127.0.0.1:20011"        # required: the only sender accepted (port 0 = any port
+//!                                   # of that address); others are counted and dropped
 //! stale_after = 0.5                 # [s] no perception this long → stop
 //! range = 8.0                       # [m] scan points beyond this are ignored
 //!
@@ -46,7 +53,11 @@
 //! # origin = [47.3977, 8.5456, 488.0]  # lat [deg], lon [deg], alt [m AMSL] of the world's (0, 0)
 //!
 //! [safety]
-//! arm_at_start = false              # true only for the simulator: start armed
+//! arm_at_start = false              # start armed: only for a base on a virtual bus on this
+//!                                   # machine (the simulator): agilex on vcan* or on udp://
+//!                                   # with both addresses loopback, mavlink on a loopback
+//!                                   # udpin:/udpout:/tcpout: address; refused otherwise, so
+//!                                   # a crash-restart of a real robot never comes back armed
 //!
 //! [ase]                             # local replanning; thresholds and epochs: [mpc.ase]
 //! advisor = "offline"               # IL advisor: "offline" (rules) or "openai"
@@ -82,7 +93,7 @@ use serp_core::params::PlannerParams;
 use serp_core::toml_source::{Source, SourceError};
 use serp_core::vehicle::VehicleProfile;
 use serp_llm::OpenAiSettings;
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
 
 /// Where `serpd run` and `serpd check` look when no `--config` is given.
@@ -101,6 +112,9 @@ pub struct Config {
     /// Planner parameters; missing keys take the parameter table's defaults.
     #[serde(default)]
     pub mpc: PlannerParams,
+    /// Live parameters kept across restarts.
+    #[serde(default)]
+    pub params: ParamsConfig,
     /// The perception feed.
     pub perception: PerceptionConfig,
     /// The occupancy grid for the global path.
@@ -154,12 +168,30 @@ pub enum BaseConfig {
     },
 }
 
+/// The live parameters kept across restarts, as ArduPilot keeps its own
+/// ([`crate::param_state`]).
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ParamsConfig {
+    /// The checked `.parm` the live parameters are saved to (`serpd params save`, or every
+    /// change with `persist`) and read from at start, over `[mpc]`; none: not kept.
+    pub state_file: Option<PathBuf>,
+    /// Save every applied change too (PARAM_SET, `set_params`, `params load`, ASE's
+    /// adaptations), at most once a second.
+    pub persist: bool,
+}
+
 /// The perception feed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PerceptionConfig {
     /// UDP address the SRPF datagrams arrive on.
     pub listen: SocketAddr,
+    /// The only address datagrams are accepted from (port 0: any port of that address), so
+    /// that no other program can forge the robot's pose. Required; an `Option` only so that
+    /// its absence gets an error saying why ([`Config::parse`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<SocketAddr>,
     /// Perception older than this stops the robot [s].
     #[serde(default = "default_stale_after")]
     pub stale_after: f64,
@@ -225,7 +257,9 @@ pub struct OperatorConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyConfig {
-    /// Start armed (for the simulator only; a real base waits for an explicit arm).
+    /// Start armed. Only for a base on a virtual bus on this machine (the simulator): the
+    /// check refuses it otherwise, since a real robot restarted after a crash would come back
+    /// armed; a real base waits for an explicit arm.
     pub arm_at_start: bool,
 }
 
@@ -420,10 +454,11 @@ fn invalid(key: &str, message: impl Into<String>) -> Invalid {
 }
 
 impl Config {
-    /// Reads and checks the file at `path`.
+    /// Reads and checks the file at `path`: a regular file of at most
+    /// [`TEXT_LIMIT`](crate::regular_file::TEXT_LIMIT) bytes.
     pub fn load(path: &Path) -> Result<Config, SourceError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
+        let text = crate::regular_file::read_to_string(path, crate::regular_file::TEXT_LIMIT)
             .map_err(|e| SourceError::file(&file, format!("cannot read: {e}")))?;
         Config::parse(&text, &file)
     }
@@ -454,13 +489,16 @@ impl Config {
             message: e.to_string(),
         })?;
         self.check_base()?;
+        self.check_safety()?;
+        self.check_perception_source()?;
         positive("perception.stale_after", self.perception.stale_after)?;
         positive("perception.range", self.perception.range)?;
         self.check_map()?;
         self.check_control()?;
         self.check_operator()?;
         self.check_ase()?;
-        self.check_gcot()
+        self.check_gcot()?;
+        self.check_params()
     }
 
     fn check_operator(&self) -> Result<(), Invalid> {
@@ -499,6 +537,21 @@ impl Config {
             ));
         }
         Ok(())
+    }
+
+    fn check_params(&self) -> Result<(), Invalid> {
+        let p = &self.params;
+        match &p.state_file {
+            Some(file) if file.file_name().is_none() => Err(invalid(
+                "params.state_file",
+                format!("{} does not name a file", file.display()),
+            )),
+            None if p.persist => Err(invalid(
+                "params.persist",
+                "needs params.state_file (where to save the parameters)",
+            )),
+            _ => Ok(()),
+        }
     }
 
     fn check_gcot(&self) -> Result<(), Invalid> {
@@ -597,6 +650,37 @@ impl Config {
         }
     }
 
+    fn check_perception_source(&self) -> Result<(), Invalid> {
+        match self.perception.source {
+            None => Err(invalid(
+                "perception.source",
+                "missing: name the address the perception feed comes from, e.g. \
+                 \"127.0.0.1:20011\" (port 0: any port of that address); datagrams from any \
+                 other sender are dropped, so no other program can forge the robot's pose",
+            )),
+            Some(source) if source.ip().is_unspecified() => Err(invalid(
+                "perception.source",
+                format!("{source}: no datagram comes from an unspecified address"),
+            )),
+            Some(_) => Ok(()),
+        }
+    }
+
+    fn check_safety(&self) -> Result<(), Invalid> {
+        if !self.safety.arm_at_start {
+            return Ok(());
+        }
+        virtual_base(&self.base).map_err(|why| {
+            invalid(
+                "safety.arm_at_start",
+                format!(
+                    "true only for the simulator, and {why}: a real robot restarted after a \
+                     crash would come back armed (arm it over MAVLink instead)"
+                ),
+            )
+        })
+    }
+
     fn check_map(&self) -> Result<(), Invalid> {
         let m = &self.map;
         positive("map.resolution", m.resolution)?;
@@ -657,6 +741,57 @@ impl Config {
     pub fn hash(&self) -> u64 {
         crate::dump::config_hash(self.to_toml().as_bytes())
     }
+}
+
+/// Whether `base` is on a virtual bus on this machine, where only a simulator can be: an
+/// agilex base on a `vcan*` interface or on `udp://` with both addresses loopback (a
+/// cannelloni link to another host may bridge to a real robot's CAN bus), a mavlink base on
+/// a loopback `udpin:`, `udpout:` or `tcpout:` address. Else why not.
+fn virtual_base(base: &BaseConfig) -> Result<(), String> {
+    use serp_hal::can::TransportSpec;
+    match base {
+        BaseConfig::Agilex { bus, .. } => match TransportSpec::parse(bus) {
+            Ok(TransportSpec::SocketCan(name)) if name.starts_with("vcan") => Ok(()),
+            Ok(TransportSpec::Udp { local, remote })
+                if is_loopback(local.ip()) && is_loopback(remote.ip()) =>
+            {
+                Ok(())
+            }
+            _ => Err(format!(
+                "base.bus {bus:?} is not a virtual bus on this machine (vcan*, or udp:// \
+                 with both addresses loopback)"
+            )),
+        },
+        BaseConfig::Mavlink { address, .. } if mavlink_on_loopback(address) => Ok(()),
+        BaseConfig::Mavlink { address, .. } => Err(format!(
+            "base.address {address:?} is not a loopback udpin:, udpout: or tcpout: address"
+        )),
+    }
+}
+
+/// Whether the MAVLink connection string `address` is `udpin:`, `udpout:` or `tcpout:` to a
+/// loopback host (`127.0.0.0/8`, `[::1]`, `localhost`).
+fn mavlink_on_loopback(address: &str) -> bool {
+    let Some(rest) = ["udpin:", "udpout:", "tcpout:"]
+        .iter()
+        .find_map(|scheme| address.strip_prefix(scheme))
+    else {
+        return false;
+    };
+    let Some((host, port)) = rest.rsplit_once(':') else {
+        return false;
+    };
+    let host = host
+        .strip_prefix('[')
+        .and_then(|h| h.strip_suffix(']'))
+        .unwrap_or(host);
+    let loopback = host == "localhost" || host.parse().is_ok_and(is_loopback);
+    loopback && port.parse::<u16>().is_ok()
+}
+
+/// Whether `ip` is a loopback address (IPv4-mapped IPv6 ones too).
+fn is_loopback(ip: IpAddr) -> bool {
+    ip.to_canonical().is_loopback()
 }
 
 fn positive(key: &str, value: f64) -> Result<(), Invalid> {
@@ -755,6 +890,16 @@ mod tests {
         assert!(e.message.contains("roomba"), "{e}");
         let e = Config::parse("robot_id = \"x\"\n", "empty.toml").unwrap_err();
         assert!(e.message.contains("missing field"), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let e = Config::load(dir.path()).unwrap_err();
+        assert!(
+            e.message.contains("not a regular file (a directory)"),
+            "{e}"
+        );
+        assert!(
+            e.to_string().starts_with(&dir.path().display().to_string()),
+            "{e}"
+        );
     }
 
     #[test]
@@ -802,6 +947,107 @@ mod tests {
             e.field == "ase.openai" && e.message.contains("ftp://x"),
             "{e}"
         );
+    }
+
+    /// Profile `name` armed at start with its line `from` replaced by each of `ok` (which
+    /// must load) and each of `bad` (refused at `safety.arm_at_start`, naming `key`).
+    fn arming(name: &str, from: &str, ok: &[&str], bad: &[&str], key: &str) {
+        let (text, _) = profile(name);
+        assert!(text.contains(from), "{from}");
+        let armed = |to: &str| {
+            let edited = text.replacen(from, to, 1).replacen(
+                "arm_at_start = false",
+                "arm_at_start = true",
+                1,
+            );
+            Config::parse(&edited, "x.toml")
+        };
+        for to in ok {
+            armed(to).unwrap_or_else(|e| panic!("{to}: {e}"));
+        }
+        for to in bad {
+            let e = armed(to).unwrap_err();
+            assert_eq!(e.field, "safety.arm_at_start", "{to}: {e}");
+            assert!(e.message.contains("come back armed"), "{to}: {e}");
+            assert!(e.message.contains(key), "{to}: {e}");
+            let line = line_of(&text, "arm_at_start = false");
+            assert_eq!(e.line, Some(line), "{to}: {e}");
+        }
+    }
+
+    #[test]
+    fn arm_at_start_is_refused_unless_the_base_is_on_a_virtual_bus_here() {
+        let bus = "bus = \"can_agilex\"";
+        let ok = [
+            "bus = \"vcan0\"",
+            "bus = \"vcan1\"",
+            "bus = \"udp://127.0.0.1:20000,127.0.0.1:20001\"",
+            "bus = \"udp://[::1]:20000,[::1]:20001\"",
+        ];
+        let bad = [
+            bus,
+            "bus = \"can0\"",
+            "bus = \"udp://127.0.0.1:20000,192.168.1.20:20000\"",
+            "bus = \"udp://0.0.0.0:20000,127.0.0.1:20001\"",
+        ];
+        arming("hunter2.toml", bus, &ok, &bad, "base.bus");
+        let address = "address = \"serial:/dev/ttyFC0:921600\"";
+        let ok = [
+            "address = \"udpin:127.0.0.1:14551\"",
+            "address = \"udpout:127.0.0.2:14551\"",
+            "address = \"tcpout:localhost:5760\"",
+            "address = \"tcpout:[::1]:5760\"",
+        ];
+        let bad = [
+            address,
+            "address = \"udpin:0.0.0.0:14551\"",
+            "address = \"udpout:10.0.0.7:14551\"",
+            "address = \"tcpin:127.0.0.1:5760\"",
+        ];
+        arming("ardupilot-rover.toml", address, &ok, &bad, "base.address");
+    }
+
+    #[test]
+    fn the_perception_source_is_required_and_names_a_sender() {
+        let (text, _) = profile("hunter2.toml");
+        let config = Config::parse(&text, "h.toml").unwrap();
+        assert_eq!(
+            config.perception.source,
+            Some("127.0.0.1:0".parse().unwrap())
+        );
+        let line = text.lines().find(|l| l.starts_with("source = ")).unwrap();
+        let e = error(line, "");
+        assert_eq!(e.field, "perception.source", "{e}");
+        assert!(e.message.contains("forge the robot's pose"), "{e}");
+        let e = error(line, "source = \"0.0.0.0:20011\"");
+        assert_eq!(e.field, "perception.source", "{e}");
+        assert_eq!(e.line, Some(line_of(&text, "source = ")), "{e}");
+    }
+
+    #[test]
+    fn the_parameter_state_is_off_unless_a_file_is_configured() {
+        let (text, _) = profile("hunter2.toml");
+        let config = Config::parse(&text, "h.toml").unwrap();
+        assert_eq!(config.params, ParamsConfig::default());
+        let table =
+            "[params]\nstate_file = \"/var/lib/serpd/params.parm\"\npersist = true\n\n[log]";
+        let config = Config::parse(&text.replacen("[log]", table, 1), "h.toml").unwrap();
+        assert_eq!(
+            config.params.state_file.as_deref(),
+            Some(Path::new("/var/lib/serpd/params.parm"))
+        );
+        assert!(config.params.persist);
+        assert_eq!(
+            Config::parse(&config.to_toml(), "effective").unwrap(),
+            config
+        );
+        let e = error("[log]", "[params]\npersist = true\n\n[log]");
+        assert_eq!(e.field, "params.persist", "{e}");
+        assert!(e.message.contains("needs params.state_file"), "{e}");
+        let e = error("[log]", "[params]\nstate_file = \"/\"\n\n[log]");
+        assert_eq!(e.field, "params.state_file", "{e}");
+        let e = error("[log]", "[params]\nstatefile = \"x\"\n\n[log]");
+        assert!(e.message.contains("statefile"), "{e}");
     }
 
     #[test]

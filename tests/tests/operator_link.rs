@@ -7,7 +7,8 @@
 //!   unsigned kills follow `accept_unsigned_kill`;
 //! - a `udpin` link keeps its ground station: a stranger's datagrams neither redirect the
 //!   telemetry nor feed the GCS failsafe;
-//! - MAVProxy's own `guided` and `position` commands drive the robot, with MAVProxy signing;
+//! - MAVProxy's own `guided`, `position` and `mode HOLD` commands drive and stop the robot,
+//!   with MAVProxy signing;
 //!   GLOBAL_POSITION_INT matches the local pose.
 
 use serde_json::{Value, json};
@@ -355,7 +356,7 @@ impl Drop for MavProxy {
 }
 
 #[test]
-fn mavproxy_guided_and_position_drive_the_robot_with_signing() {
+fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
     let _one = lock();
     let passphrase = "mavproxy-field-key";
     let key = SecretKey::from_passphrase(passphrase);
@@ -384,13 +385,28 @@ fn mavproxy_guided_and_position_drive_the_robot_with_signing() {
         })
         .unwrap_or_else(|| panic!("position goal not reached from {start}: {}", rig.now()));
     println!("position: from x = {start:.2} to {:.2} m", x(&ahead.1));
-    // `guided LAT LON ALT`: a MISSION_ITEM_INT goto, 8 m north of the origin (world x = 8).
+    // `guided LAT LON ALT`: a MISSION_ITEM_INT goto, 8 m north of the origin (world x = 8);
+    // `mode HOLD` on the way stops the robot, `mode GUIDED` and the goto again finish it.
     let (lat, lon) = (ORIGIN.0 + 8.0 / 111_200.0, ORIGIN.1);
-    mavproxy.say(&format!("guided {lat:.7} {lon:.7} 0"));
+    let guided = format!("guided {lat:.7} {lon:.7} 0");
+    mavproxy.say(&guided);
+    let v0 = speed(&moving(&rig, 0.3, 20.0));
+    mavproxy.say("mode HOLD");
+    stops_within(&rig, v0, 0.5);
+    let held = x(&rig.now());
+    assert!(
+        held < 7.0,
+        "HOLD came too late to tell: stopped at x = {held:.2} m"
+    );
+    mavproxy.say("mode GUIDED");
+    mavproxy.say(&guided);
     let near = rig
         .truth(40.0, |s| (x(s) - 8.0).abs() < 0.5 && speed(s).abs() < 1e-3)
         .unwrap_or_else(|| panic!("guided goal not reached: {}", rig.now()));
-    println!("guided: stopped at x = {:.2} m", x(&near.1));
+    println!(
+        "guided: held at x = {held:.2} m, then stopped at x = {:.2} m",
+        x(&near.1)
+    );
     mavproxy.say("disarm");
     stays_stopped(&rig, 1.0, "disarmed");
     assert_eq!(status(&rig)["arming"], "Latched(OperatorKill)");

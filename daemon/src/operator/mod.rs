@@ -424,7 +424,7 @@ impl<B: Base> Link<B> {
     }
 }
 
-/// STATUSTEXT carries 50 bytes: the event's text cut at a character boundary.
+/// The STATUSTEXT of an event (its first 50 bytes).
 fn statustext(event: &Event) -> MavMessage {
     let severity = match event.severity {
         Severity::Info => MavSeverity::MAV_SEVERITY_INFO,
@@ -432,14 +432,9 @@ fn statustext(event: &Event) -> MavMessage {
         Severity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
         Severity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
     };
-    let text = event.text.as_str();
-    let mut end = text.len().min(50);
-    while !text.is_char_boundary(end) {
-        end -= 1;
-    }
     MavMessage::STATUSTEXT(STATUSTEXT_DATA {
         severity,
-        text: text[..end].into(),
+        text: event.statustext().into(),
     })
 }
 
