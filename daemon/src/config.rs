@@ -86,13 +86,14 @@
 //! format = "text"                   # "text" or "json"
 //! ```
 
-use crate::operator::address::{GcsPin, LinkAddress};
 use crate::operator::geo::Origin;
+use crate::operator::peer::GcsPin;
 use serde::{Deserialize, Serialize};
 use serp_core::params::PlannerParams;
 use serp_core::toml_source::{Source, SourceError};
 use serp_core::vehicle::VehicleProfile;
 use serp_llm::OpenAiSettings;
+use serp_mavlink::address::LinkAddress;
 use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
 
@@ -232,7 +233,7 @@ pub struct ControlConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OperatorConfig {
-    /// Where the link listens or sends ([`crate::operator::address`]).
+    /// Where the link listens or sends ([`serp_mavlink::address`]).
     pub link: String,
     /// Our MAVLink system id.
     pub system_id: u8,
@@ -514,6 +515,12 @@ impl Config {
             return Err(invalid("operator.system_id", "0 is the broadcast id"));
         }
         let link = LinkAddress::parse(&op.link).map_err(|e| invalid("operator.link", e))?;
+        if matches!(link, LinkAddress::TcpOut { .. }) {
+            return Err(invalid(
+                "operator.link",
+                "TCP is not offered: udpin, udpout or serial (ground stations use UDP)",
+            ));
+        }
         if let Some(pin) = &op.gcs_address {
             GcsPin::parse(pin).map_err(|e| invalid("operator.gcs_address", e))?;
             if !matches!(link, LinkAddress::UdpIn { .. }) {

@@ -11,10 +11,10 @@ use crate::control_socket;
 use crate::events::{Events, Severity};
 use crate::global_plan;
 use crate::navigator::Navigator;
-use crate::operator::address::{GcsPin, LinkAddress};
 use crate::operator::authority::Policy;
 use crate::operator::geo::Origin;
 use crate::operator::goals::MapBounds;
+use crate::operator::peer::GcsPin;
 use crate::operator::telemetry::Scales;
 use crate::operator::{self, Identity, Link, LinkConfig, Signing};
 use crate::param_memory::ParamMemory;
@@ -34,6 +34,7 @@ use serp_hal::base::{
     Steering,
 };
 use serp_llm::OpenAiClient;
+use serp_mavlink::address::LinkAddress;
 use serp_mavlink::key_file;
 use std::fmt;
 use std::future::Future;

@@ -10,10 +10,14 @@
 //! - [`signing`]: MAVLink 2 message signing (SHA-256, 48-bit timestamps, per-stream replay
 //!   protection); [`key_file`]: the 32-byte key on disk, mode 0600.
 //! - [`socket`]: a UDP socket that reports each datagram's kernel arrival time.
+//! - [`address`]: connection strings (`udpin:`, `udpout:`, `tcpout:`, `serial:`);
+//!   [`connection`]: a link to one peer (a flight controller) over any of them.
 //!
 //! Message payloads are (de)serialised by the `mavlink` crate's ardupilotmega dialect (which
 //! includes common); everything between the payload and the socket is here.
 
+pub mod address;
+pub mod connection;
 pub mod datagram;
 pub mod encode;
 pub mod frame;

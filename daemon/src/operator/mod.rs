@@ -37,7 +37,6 @@
 //! HEARTBEATs of the accepted ground station (signed, with a key) feed the `fs_gcs_timeout`
 //! failsafe: when they stop, the robot holds.
 
-pub mod address;
 pub mod authority;
 mod budget;
 mod commands;
@@ -54,7 +53,6 @@ use crate::param_protocol::ParamServer;
 use crate::safety::StopReason;
 use crate::state::{HoldReason, NavKind, Shared, lock};
 use crate::throttle::{Throttle, more};
-use address::{GcsPin, LinkAddress};
 use authority::Policy;
 use budget::{Budgets, Rate};
 use geo::Origin;
@@ -62,8 +60,10 @@ use goals::MapBounds;
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavMessage, MavSeverity, MavType, STATUSTEXT_DATA,
 };
+use peer::GcsPin;
 use peer::{GcsPeer, GcsWatch, Source, Watch};
 use serp_hal::base::Base;
+use serp_mavlink::address::LinkAddress;
 use serp_mavlink::{Encoder, SecretKey, Sender, Signer, Verifier};
 use std::io;
 use std::path::PathBuf;

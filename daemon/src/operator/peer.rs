@@ -13,12 +13,42 @@
 //! [`GcsWatch`] is the `fs_gcs_timeout` failsafe's view: when the accepted ground station's
 //! heartbeats stopped.
 
-use super::address::GcsPin;
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::time::{Duration, Instant};
 
 /// Silence after which an accepted `udpin` ground station may be replaced.
 pub const PEER_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// `[operator] gcs_address`: the only ground station a `udpin` link answers — an IP (any
+/// port of it) or IP:PORT.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GcsPin {
+    /// Any port of this address.
+    Host(IpAddr),
+    /// Exactly this address and port.
+    Exact(SocketAddr),
+}
+
+impl GcsPin {
+    /// Parses `IP` or `IP:PORT`.
+    pub fn parse(text: &str) -> Result<GcsPin, String> {
+        if let Ok(exact) = text.parse::<SocketAddr>() {
+            return Ok(GcsPin::Exact(exact));
+        }
+        text.trim_matches(|c| c == '[' || c == ']')
+            .parse::<IpAddr>()
+            .map(GcsPin::Host)
+            .map_err(|_| format!("{text:?} is not an IP address or IP:PORT"))
+    }
+
+    /// Whether `peer` is the pinned ground station.
+    pub fn matches(&self, peer: SocketAddr) -> bool {
+        match self {
+            GcsPin::Host(ip) => peer.ip() == *ip,
+            GcsPin::Exact(addr) => peer == *addr,
+        }
+    }
+}
 
 /// Where a frame came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -191,6 +221,16 @@ mod tests {
         let next = peer.offer(net(3), true, t2).unwrap();
         assert_eq!(next.replaced.map(|a| a.port()), Some(2));
         assert_eq!(peer.address().map(|a| a.port()), Some(3));
+    }
+
+    #[test]
+    fn a_pin_matches_its_host_or_exact_address() {
+        let a: SocketAddr = "10.0.0.5:14550".parse().unwrap();
+        let b: SocketAddr = "10.0.0.5:40000".parse().unwrap();
+        assert!(GcsPin::parse("10.0.0.5").unwrap().matches(b));
+        let exact = GcsPin::parse("10.0.0.5:14550").unwrap();
+        assert!(exact.matches(a) && !exact.matches(b));
+        assert!(GcsPin::parse("ten").is_err());
     }
 
     #[test]

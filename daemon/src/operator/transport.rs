@@ -1,14 +1,13 @@
 //! The operator link's wire: a UDP socket (datagrams read one by one, with their kernel
 //! arrival time) or a serial line (a byte stream, resynchronised on magic bytes).
 
-use super::address::{LinkAddress, resolve};
-use super::peer::{PeerRule, Source};
+use super::peer::{GcsPin, PeerRule, Source};
 use serp_mavlink::DatagramSocket;
+use serp_mavlink::address::LinkAddress;
+use serp_mavlink::connection::{self, SerialStream};
 use std::io;
-use std::net::SocketAddr;
 use tokio::io::{AsyncWriteExt, ReadHalf, WriteHalf};
 use tokio::sync::Mutex;
-use tokio_serial::SerialStream;
 
 /// An open link.
 pub enum Transport {
@@ -25,45 +24,34 @@ pub enum Transport {
 
 impl Transport {
     /// Opens `address`; returns the transport and how its ground station is chosen
-    /// (`pinned` applies to `udpin`).
+    /// (`pinned` applies to `udpin`). TCP is refused: ground stations speak UDP or serial to
+    /// a vehicle.
     pub async fn open(
         address: &LinkAddress,
-        pinned: Option<super::address::GcsPin>,
+        pinned: Option<GcsPin>,
     ) -> io::Result<(Transport, PeerRule)> {
-        let unresolved = |e: String| io::Error::new(io::ErrorKind::NotFound, e);
         match address {
-            LinkAddress::UdpIn { host, port } => {
-                let bind = resolve(host, *port, true).map_err(unresolved)?;
-                let socket = DatagramSocket::bind(bind).await?;
-                let rule = pinned.map_or(PeerRule::FirstQualified, PeerRule::Pinned);
+            LinkAddress::UdpIn { .. } | LinkAddress::UdpOut { .. } => {
+                let (socket, to) = connection::bind_udp(address).await?;
+                let rule = match (to, pinned) {
+                    (Some(to), _) => PeerRule::Fixed(to),
+                    (None, Some(pin)) => PeerRule::Pinned(pin),
+                    (None, None) => PeerRule::FirstQualified,
+                };
                 Ok((Transport::Udp(socket), rule))
             }
-            LinkAddress::UdpOut { host, port } => {
-                let to = resolve(host, *port, false).map_err(unresolved)?;
-                let any = SocketAddr::new(
-                    if to.is_ipv4() {
-                        std::net::Ipv4Addr::UNSPECIFIED.into()
-                    } else {
-                        std::net::Ipv6Addr::UNSPECIFIED.into()
-                    },
-                    0,
-                );
-                let socket = DatagramSocket::bind(any).await?;
-                Ok((Transport::Udp(socket), PeerRule::Fixed(to)))
-            }
             LinkAddress::Serial { path, baud } => {
-                let port = tokio_serial::SerialStream::open(&tokio_serial::new(
-                    path.to_string_lossy(),
-                    *baud,
-                ))
-                .map_err(io::Error::other)?;
-                let (reader, writer) = tokio::io::split(port);
+                let (reader, writer) = tokio::io::split(connection::open_serial(path, *baud)?);
                 let transport = Transport::Serial {
                     reader: std::sync::Mutex::new(Some(reader)),
                     writer: Mutex::new(writer),
                 };
                 Ok((transport, PeerRule::Wire))
             }
+            LinkAddress::TcpOut { .. } => Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "the operator link is udpin, udpout or serial",
+            )),
         }
     }
 

@@ -36,9 +36,10 @@ use ::mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavState, MavType,
     PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, SYS_STATUS_DATA,
 };
-use ::mavlink::error::MessageReadError;
-use ::mavlink::{AsyncConnection, AsyncMavConnection, MavHeader};
 use serp_core::kinematics::{Control, Pose};
+use serp_mavlink::address::LinkAddress;
+use serp_mavlink::connection::{Connection, Incoming};
+use serp_mavlink::encode::Sender;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
@@ -206,7 +207,7 @@ impl LinkState {
 /// State shared by the driver's tasks and its handle.
 struct Shared {
     config: MavlinkConfig,
-    connection: AsyncConnection<MavMessage>,
+    connection: Connection,
     started: Instant,
     setpoint: Mutex<Control>,
     link: Mutex<LinkState>,
@@ -254,19 +255,10 @@ impl Shared {
         }
     }
 
-    fn header(&self) -> MavHeader {
-        MavHeader {
-            system_id: u32::from(self.config.system_id),
-            component_id: self.config.component_id,
-            sequence: 0,
-        }
-    }
-
     async fn send(&self, message: &MavMessage) -> Result<(), BaseError> {
         self.connection
-            .send(&self.header(), message)
+            .send(message)
             .await
-            .map(|_| ())
             .map_err(|e| BaseError::Link(e.to_string()))
     }
 
@@ -339,10 +331,14 @@ impl MavlinkBase {
     /// the vehicle last reported) if start-up does not complete within
     /// `config.startup_timeout`.
     pub async fn start(address: &str, config: MavlinkConfig) -> Result<Self, BaseError> {
-        let mut connection = ::mavlink::connect_async::<MavMessage>(address)
+        let link = LinkAddress::parse(address).map_err(BaseError::Link)?;
+        let sender = Sender {
+            system_id: config.system_id,
+            component_id: config.component_id,
+        };
+        let connection = Connection::open(&link, sender)
             .await
             .map_err(|e| BaseError::Link(format!("cannot open {address}: {e}")))?;
-        connection.set_allow_recv_any_version(true);
         let shared = Arc::new(Shared {
             config,
             connection,
@@ -508,10 +504,10 @@ impl MavlinkBase {
         self.shared.ignored.load(Ordering::Relaxed)
     }
 
-    /// CRC-valid frames that did not parse (unknown id, bad enum value, oversized payload)
-    /// plus read errors. Frames failing the CRC are dropped by the decoder without a count.
+    /// Datagrams or reads with bytes that were no valid frame (garbage, a wrong CRC, an
+    /// unknown message id), frames that did not decode (a bad enum value), and read errors.
     pub fn malformed_messages(&self) -> u64 {
-        self.shared.malformed.load(Ordering::Relaxed)
+        self.shared.malformed.load(Ordering::Relaxed) + self.shared.connection.malformed()
     }
 }
 
@@ -596,15 +592,12 @@ async fn command_loop(shared: Arc<Shared>) {
 async fn receive(shared: Arc<Shared>) {
     let mut errors = 0u32;
     loop {
-        match shared.connection.try_recv().await {
-            Ok((header, message)) => {
+        match shared.connection.recv().await {
+            Ok(incoming) => {
                 errors = 0;
-                apply(&shared, &header, &message);
+                apply(&shared, &incoming);
             }
-            Err(MessageReadError::Parse(_)) => {
-                shared.malformed.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(MessageReadError::Io(_)) => {
+            Err(_) => {
                 shared.malformed.fetch_add(1, Ordering::Relaxed);
                 errors += 1;
                 if errors >= MAX_READ_ERRORS {
@@ -617,19 +610,10 @@ async fn receive(shared: Arc<Shared>) {
     }
 }
 
-/// The (system, component) of `header` if it fits MAVLink 1/2 ids.
-fn source(header: &MavHeader) -> Option<(u8, u8)> {
-    u8::try_from(header.system_id)
-        .ok()
-        .map(|s| (s, header.component_id))
-}
-
 /// Folds one message into link state, feedback and health.
-fn apply(shared: &Shared, header: &MavHeader, message: &MavMessage) {
-    let Some(from) = source(header) else {
-        shared.ignored.fetch_add(1, Ordering::Relaxed);
-        return;
-    };
+fn apply(shared: &Shared, incoming: &Incoming) {
+    let from = (incoming.system_id, incoming.component_id);
+    let message = &incoming.message;
     let vehicle = shared.link().status.map(|s| (s.system, s.component));
     let used = match message {
         MavMessage::HEARTBEAT(hb) => on_heartbeat(shared, from, vehicle, hb),

@@ -1,13 +1,11 @@
-//! Where the operator link listens or sends: `[operator] link` and `gcs_address`.
+//! Where a MAVLink link listens or sends, written as connection strings:
 //!
 //! - `udpin:ADDRESS:PORT` — listen; ADDRESS is an IP address (`127.0.0.1`, `0.0.0.0`) or the
 //!   name of a network interface (`wlan0`), which stands for that interface's IPv4 address at
-//!   start-up. Ground stations connect to it; serpd answers the ground station it accepted.
-//! - `udpout:HOST:PORT` — send to a ground station listening there (QGC, `mavproxy --master
-//!   udpin:…`); only that address is the ground station.
-//! - `serial:PATH:BAUD` — a telemetry radio or USB link.
-//!
-//! TCP is not offered: ground stations speak UDP or serial to a vehicle.
+//!   start-up;
+//! - `udpout:HOST:PORT` — send to a peer listening there;
+//! - `tcpout:HOST:PORT` — connect to a TCP server (ArduPilot SITL's 5760);
+//! - `serial:PATH:BAUD` — a telemetry radio, a USB or a UART link.
 
 use std::fmt;
 use std::net::{IpAddr, SocketAddr, ToSocketAddrs};
@@ -23,8 +21,15 @@ pub enum LinkAddress {
         /// The port.
         port: u16,
     },
-    /// Send to a ground station's UDP port.
+    /// Send to a peer's UDP port.
     UdpOut {
+        /// Host name or IP address.
+        host: String,
+        /// The port.
+        port: u16,
+    },
+    /// Connect to a TCP server.
+    TcpOut {
         /// Host name or IP address.
         host: String,
         /// The port.
@@ -45,7 +50,7 @@ impl LinkAddress {
         let usage = || {
             format!(
                 "{text:?}: expected udpin:ADDRESS:PORT (ADDRESS an IP or an interface such as \
-                 wlan0), udpout:HOST:PORT or serial:PATH:BAUD"
+                 wlan0), udpout:HOST:PORT, tcpout:HOST:PORT or serial:PATH:BAUD"
             )
         };
         let (kind, rest) = text.split_once(':').ok_or_else(usage)?;
@@ -54,15 +59,15 @@ impl LinkAddress {
             return Err(usage());
         }
         match kind {
-            "udpin" | "udpout" => {
+            "udpin" | "udpout" | "tcpout" => {
                 let port = tail
                     .parse::<u16>()
                     .map_err(|_| format!("{text:?}: port {tail:?} is not a number 0–65535"))?;
                 let host = head.trim_matches(|c| c == '[' || c == ']').to_owned();
-                Ok(if kind == "udpin" {
-                    LinkAddress::UdpIn { host, port }
-                } else {
-                    LinkAddress::UdpOut { host, port }
+                Ok(match kind {
+                    "udpin" => LinkAddress::UdpIn { host, port },
+                    "udpout" => LinkAddress::UdpOut { host, port },
+                    _ => LinkAddress::TcpOut { host, port },
                 })
             }
             "serial" => {
@@ -94,7 +99,9 @@ impl LinkAddress {
     /// reach it.
     pub fn is_local(&self) -> bool {
         match self {
-            LinkAddress::UdpIn { host, .. } | LinkAddress::UdpOut { host, .. } => host
+            LinkAddress::UdpIn { host, .. }
+            | LinkAddress::UdpOut { host, .. }
+            | LinkAddress::TcpOut { host, .. } => host
                 .parse::<IpAddr>()
                 .map(|ip| ip.is_loopback())
                 .unwrap_or(host == "localhost" || host == "lo"),
@@ -108,6 +115,7 @@ impl fmt::Display for LinkAddress {
         match self {
             LinkAddress::UdpIn { host, port } => write!(f, "udpin:{host}:{port}"),
             LinkAddress::UdpOut { host, port } => write!(f, "udpout:{host}:{port}"),
+            LinkAddress::TcpOut { host, port } => write!(f, "tcpout:{host}:{port}"),
             LinkAddress::Serial { path, baud } => write!(f, "serial:{}:{baud}", path.display()),
         }
     }
@@ -159,37 +167,6 @@ fn interface_ipv4(name: &str) -> Option<std::net::Ipv4Addr> {
     found
 }
 
-/// `[operator] gcs_address`: the only ground station a `udpin` link answers — an IP (any
-/// port of it) or IP:PORT.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GcsPin {
-    /// Any port of this address.
-    Host(IpAddr),
-    /// Exactly this address and port.
-    Exact(SocketAddr),
-}
-
-impl GcsPin {
-    /// Parses `IP` or `IP:PORT`.
-    pub fn parse(text: &str) -> Result<GcsPin, String> {
-        if let Ok(exact) = text.parse::<SocketAddr>() {
-            return Ok(GcsPin::Exact(exact));
-        }
-        text.trim_matches(|c| c == '[' || c == ']')
-            .parse::<IpAddr>()
-            .map(GcsPin::Host)
-            .map_err(|_| format!("{text:?} is not an IP address or IP:PORT"))
-    }
-
-    /// Whether `peer` is the pinned ground station.
-    pub fn matches(&self, peer: SocketAddr) -> bool {
-        match self {
-            GcsPin::Host(ip) => peer.ip() == *ip,
-            GcsPin::Exact(addr) => peer == *addr,
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,6 +177,7 @@ mod tests {
             "udpin:127.0.0.1:14550",
             "udpin:wlan0:14550",
             "udpout:10.0.0.5:14550",
+            "tcpout:127.0.0.1:5760",
             "serial:/dev/ttyUSB0:57600",
         ] {
             assert_eq!(LinkAddress::parse(text).unwrap().to_string(), text);
@@ -233,15 +211,5 @@ mod tests {
             "127.0.0.1:5".parse().unwrap()
         );
         assert!(resolve("no-such-interface-or-host.invalid", 5, true).is_err());
-    }
-
-    #[test]
-    fn a_pin_matches_its_host_or_exact_address() {
-        let a: SocketAddr = "10.0.0.5:14550".parse().unwrap();
-        let b: SocketAddr = "10.0.0.5:40000".parse().unwrap();
-        assert!(GcsPin::parse("10.0.0.5").unwrap().matches(b));
-        let exact = GcsPin::parse("10.0.0.5:14550").unwrap();
-        assert!(exact.matches(a) && !exact.matches(b));
-        assert!(GcsPin::parse("ten").is_err());
     }
 }
