@@ -88,16 +88,32 @@ async fn out_of_descriptors_the_control_socket_backs_off_logs_and_serves_again()
         .unwrap();
     assert_eq!(before["robot_id"], "r");
 
-    // Out of descriptors but one: the client's socket takes it, the server's accept fails.
+    // Out of descriptors but one, which the client's socket takes at once (connected in the
+    // listener's backlog); the server's accept then has none and fails. The server closes
+    // its side of the first connection when it sees the client's end, freeing a descriptor
+    // some time later: take such late ones too until none has come for 300 ms.
     let mut held = exhaust_descriptors();
+    loop {
+        sleep(Duration::from_millis(300)).await;
+        let late = exhaust_descriptors();
+        if late.is_empty() {
+            break;
+        }
+        held.extend(late);
+    }
     held.pop();
-    let waiting = path.clone();
-    let client =
-        tokio::spawn(async move { control_socket::request(&waiting, &Request::Status).await });
+    let mut client = std::os::unix::net::UnixStream::connect(&path).expect("the freed descriptor");
+    client.write_all(b"{\"cmd\":\"status\"}\n").unwrap();
+    client.set_nonblocking(true).unwrap();
     let starved = Instant::now();
     sleep(Duration::from_millis(1500)).await;
     assert!(!server.is_finished(), "an accept error ended the server");
-    assert!(!client.is_finished(), "served without a descriptor?");
+    let mut byte = [0u8; 1];
+    let early = std::io::Read::read(&mut client, &mut byte);
+    assert!(
+        matches!(&early, Err(e) if e.kind() == io::ErrorKind::WouldBlock),
+        "answered without a descriptor to accept on: {early:?}"
+    );
     let logged = log.lines_with("control socket: accept failed");
     // ~15 failures in 1.5 s (one every 100 ms), logged once a second with their count.
     let seconds = starved.elapsed().as_secs_f64();
@@ -109,11 +125,18 @@ async fn out_of_descriptors_the_control_socket_backs_off_logs_and_serves_again()
     assert!(log.lines_with("failures=") >= 1);
 
     drop(held);
-    let reply = tokio::time::timeout(Duration::from_secs(5), client)
-        .await
-        .expect("served once descriptors are free")
-        .unwrap()
+    client.set_nonblocking(false).unwrap();
+    client
+        .set_read_timeout(Some(Duration::from_secs(5)))
         .unwrap();
+    let reply = tokio::task::spawn_blocking(move || {
+        let mut line = String::new();
+        std::io::BufRead::read_line(&mut std::io::BufReader::new(client), &mut line).map(|_| line)
+    })
+    .await
+    .unwrap()
+    .expect("served once descriptors are free");
+    let reply: serde_json::Value = serde_json::from_str(&reply).unwrap();
     assert_eq!(reply["robot_id"], "r");
     assert!(!server.is_finished());
 }

@@ -11,6 +11,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 pub mod flood;
+pub mod pty;
 pub mod rig;
 pub mod serpd;
 

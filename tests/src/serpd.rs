@@ -23,6 +23,8 @@ pub struct Setup {
     pub listen: bool,
     /// The ground station signs with this key (hex) from its first message.
     pub gcs_key: Option<String>,
+    /// The operator link instead of the UDP one on the operator port (e.g. a serial line).
+    pub link: Option<String>,
 }
 
 impl Default for Setup {
@@ -35,6 +37,7 @@ impl Default for Setup {
             operator: String::new(),
             listen: false,
             gcs_key: None,
+            link: None,
         }
     }
 }
@@ -157,11 +160,14 @@ fn config_text(setup: &Setup, ports: &[u16], socket: &Path) -> String {
         ),
         (
             "link = \"udpout:127.0.0.1:14550\"",
-            format!(
-                "link = \"{}:127.0.0.1:{}\"",
-                if setup.listen { "udpin" } else { "udpout" },
-                ports[4]
-            ),
+            match &setup.link {
+                Some(link) => format!("link = {link:?}"),
+                None => format!(
+                    "link = \"{}:127.0.0.1:{}\"",
+                    if setup.listen { "udpin" } else { "udpout" },
+                    ports[4]
+                ),
+            },
         ),
         (
             "control_socket = \"/tmp/serpd-sim.sock\"",

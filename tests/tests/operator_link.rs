@@ -454,3 +454,122 @@ fn the_global_position_matches_the_local_pose() {
         "global {lat:.7} {lon:.7}: {distance:.3} m from the origin; local {local_distance:.3} m"
     );
 }
+
+/// Reads the controller side of `pty` until a frame satisfying `want` arrives (or `limit`).
+fn serial_wait(
+    pty: &mut serp_tests::pty::Pty,
+    decoder: &mut serp_mavlink::StreamDecoder,
+    limit: Duration,
+    mut want: impl FnMut(&mavlink::dialects::ardupilotmega::MavMessage) -> bool,
+) -> Option<Duration> {
+    use std::io::Read;
+    use std::os::fd::AsRawFd;
+    let started = Instant::now();
+    let mut buf = [0u8; 512];
+    while started.elapsed() < limit {
+        let mut poll = libc::pollfd {
+            fd: pty.controller.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd for a descriptor this test owns.
+        if unsafe { libc::poll(&mut poll, 1, 50) } <= 0 {
+            continue;
+        }
+        let Ok(n) = pty.controller.read(&mut buf) else {
+            continue;
+        };
+        decoder.push(&buf[..n]);
+        while let Some(frame) = decoder.next_frame() {
+            if frame.decode().is_ok_and(|m| want(&m)) {
+                return Some(started.elapsed());
+            }
+        }
+    }
+    None
+}
+
+#[test]
+fn a_serial_link_resynchronises_and_a_kill_behind_a_stray_header_is_obeyed() {
+    use mavlink::dialects::ardupilotmega::{
+        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavCmd, MavFrame, MavMessage, MavResult, MavType,
+        PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    };
+    use serp_mavlink::{Encoder, Sender, StreamDecoder};
+    let _one = lock();
+    let mut pty = serp_tests::pty::Pty::open().expect("a pseudo-terminal");
+    let sil = serp_tests::serpd::Sil::prepare(&Setup {
+        armed: true,
+        link: Some(format!("serial:{}:57600", pty.path.display())),
+        ..Setup::default()
+    });
+    let sim = serp_tests::JsonChild::spawn(sil.simulator());
+    let mut daemon = sil.daemon().spawn().expect("serpd");
+    let mut decoder = StreamDecoder::new();
+    let is_heartbeat = |m: &MavMessage| matches!(m, MavMessage::HEARTBEAT(_));
+    assert!(
+        serial_wait(
+            &mut pty,
+            &mut decoder,
+            Duration::from_secs(30),
+            is_heartbeat
+        )
+        .is_some(),
+        "no heartbeat on the serial line"
+    );
+    let mut gcs = Encoder::new(Sender {
+        system_id: 255,
+        component_id: 190,
+    });
+    let beat = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        ..Default::default()
+    });
+    let goal = MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        x: 12.0,
+        type_mask: PositionTargetTypemask::from_bits_truncate(3580),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    });
+    for m in [&beat, &goal] {
+        pty.controller.write_all(gcs.encode(m).as_slice()).unwrap();
+    }
+    let moving = sim
+        .wait_for(Duration::from_secs(20), |s| s["speed"].as_f64() > Some(0.3))
+        .expect("the serial goal drives the robot");
+    let v0 = moving.1["speed"].as_f64().unwrap();
+    // Garbage, then a header announcing 255 bytes, then the kill — and nothing after it.
+    let kill = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    let mut bytes = vec![0x55, 0xFE, 0x03, 0xFD, 0xFF, 0x00];
+    bytes.extend_from_slice(gcs.encode(&kill).as_slice());
+    pty.controller.write_all(&bytes).unwrap();
+    let acked = serial_wait(
+        &mut pty,
+        &mut decoder,
+        Duration::from_secs(2),
+        |m| matches!(m, MavMessage::COMMAND_ACK(a) if a.result == MavResult::MAV_RESULT_ACCEPTED),
+    );
+    let acked = acked.expect("the kill behind the stray header was acknowledged");
+    assert!(acked < Duration::from_millis(500), "ACK after {acked:?}");
+    let limit = v0 / MAX_ACCEL + 0.35;
+    sim.wait_for(Duration::from_secs_f64(limit), |s| {
+        s["speed"].as_f64().is_some_and(|v| v.abs() < 1e-3)
+    })
+    .unwrap_or_else(|| panic!("still moving {limit:.2} s after the serial kill"));
+    let status = sil.status();
+    assert_eq!(status["arming"], "Latched(OperatorKill)", "{status}");
+    assert!(
+        status["operator_link"]["skipped_bytes"].as_u64() >= Some(6),
+        "{status}"
+    );
+    println!("serial kill behind a stray header: ACK after {acked:?}");
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+}

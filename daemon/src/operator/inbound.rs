@@ -89,6 +89,7 @@ async fn receive_serial<B: Base>(link: &Link<B>) -> io::Result<()> {
             ));
         }
         link.shared.link.stats.datagrams.inc();
+        let skipped = decoder.skipped();
         let mut rest = &buf[..n];
         while !rest.is_empty() {
             let taken = decoder.push(rest);
@@ -100,6 +101,8 @@ async fn receive_serial<B: Base>(link: &Link<B>) -> io::Result<()> {
                 link.frames_of(bytes, Source::Wire, SystemTime::now()).await;
             }
         }
+        let stats = &link.shared.link.stats;
+        stats.skipped_bytes.add(decoder.skipped() - skipped);
     }
 }
 
