@@ -372,7 +372,9 @@ fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
     rig.gcs.say(r#"{"op": "quit"}"#);
     std::thread::sleep(Duration::from_secs(6));
     let mut mavproxy = MavProxy::start(rig.sil.operator_port, &dir);
-    mavproxy.say(&format!("signing key {passphrase}"));
+    // `signing setup` sends SETUP_SIGNING with the key (unsigned), then signs: serpd already
+    // has that key, so it takes the message as a confirmation.
+    mavproxy.say(&format!("signing setup {passphrase}"));
     mavproxy.expect("Setup signing key", 20.0);
     mavproxy.say("arm throttle");
     mavproxy.expect("armed", 10.0);
@@ -385,10 +387,12 @@ fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
         })
         .unwrap_or_else(|| panic!("position goal not reached from {start}: {}", rig.now()));
     println!("position: from x = {start:.2} to {:.2} m", x(&ahead.1));
-    // `guided LAT LON ALT`: a MISSION_ITEM_INT goto, 8 m north of the origin (world x = 8);
-    // `mode HOLD` on the way stops the robot, `mode GUIDED` and the goto again finish it.
+    // `guided LAT LON ALT` as a MISSION_ITEM_INT goto, 8 m north of the origin (world x = 8);
+    // `mode HOLD` on the way stops the robot, `mode GUIDED` and the goto again (as
+    // DO_REPOSITION) finish it.
     let (lat, lon) = (ORIGIN.0 + 8.0 / 111_200.0, ORIGIN.1);
     let guided = format!("guided {lat:.7} {lon:.7} 0");
+    mavproxy.say("set guided_use_reposition 0");
     mavproxy.say(&guided);
     let v0 = speed(&moving(&rig, 0.3, 20.0));
     mavproxy.say("mode HOLD");
@@ -399,6 +403,8 @@ fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
         "HOLD came too late to tell: stopped at x = {held:.2} m"
     );
     mavproxy.say("mode GUIDED");
+    // The goto again, now as MAV_CMD_DO_REPOSITION (COMMAND_INT), as QGC sends it.
+    mavproxy.say("set guided_use_reposition 1");
     mavproxy.say(&guided);
     let near = rig
         .truth(40.0, |s| (x(s) - 8.0).abs() < 0.5 && speed(s).abs() < 1e-3)
