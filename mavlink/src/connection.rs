@@ -170,7 +170,8 @@ impl Connection {
         self.malformed.load(Ordering::Relaxed)
     }
 
-    /// Sends `message` to the peer; `NotConnected` on a `udpin` link nobody has spoken to.
+    /// Sends `message` to the peer. On a `udpin` link nobody has spoken to yet there is no
+    /// peer: the message is dropped (as on a radio with nobody listening) and `Ok` returned.
     pub async fn send(&self, message: &MavMessage) -> io::Result<()> {
         let frame = self
             .encoder
@@ -185,10 +186,7 @@ impl Connection {
                     .address;
                 match to {
                     Some(to) => socket.send_to(frame.as_slice(), to).await,
-                    None => Err(io::Error::new(
-                        io::ErrorKind::NotConnected,
-                        "no peer has spoken on this udpin link yet",
-                    )),
+                    None => Ok(()),
                 }
             }
             Wire::Stream { writer } => writer.lock().await.write_all(frame.as_slice()).await,
@@ -299,10 +297,9 @@ mod tests {
             panic!("udp");
         };
         let at = socket.local_addr().unwrap();
-        assert_eq!(
-            link.send(&beat()).await.unwrap_err().kind(),
-            io::ErrorKind::NotConnected
-        );
+        link.send(&beat())
+            .await
+            .expect("nobody to send to yet: dropped");
         let fc = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let stray = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let mut encoder = Encoder::new(Sender {

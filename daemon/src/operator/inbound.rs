@@ -9,10 +9,10 @@
 //! Signatures are checked once per frame (a second check would see a replay). At most
 //! [`MAX_FRAMES`] frames of one datagram are looked at; the rest are counted and dropped.
 
+use super::Link;
 use super::authority::{self, Auth, Class, Decision, Refusal, Stop};
 use super::budget::Payer;
 use super::peer::Source;
-use super::{Link, io_warning};
 use crate::events::Severity;
 use crate::safety::StopReason;
 use crate::state::lock;
@@ -52,7 +52,7 @@ async fn receive_udp<B: Base>(
                     .await
             }
             Err(e) => {
-                io_warning("receive failed", &e);
+                link.receive_failed(&e);
                 tokio::time::sleep(std::time::Duration::from_millis(10)).await;
                 continue;
             }
@@ -65,7 +65,7 @@ async fn receive_udp<B: Base>(
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
                 Err(e) => {
-                    io_warning("receive failed", &e);
+                    link.receive_failed(&e);
                     break;
                 }
             }

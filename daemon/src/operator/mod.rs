@@ -71,7 +71,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime};
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior, interval};
-use tracing::warn;
 use transport::Transport;
 
 /// Telemetry period (5 Hz).
@@ -276,6 +275,15 @@ impl<B: Base> Link<B> {
         }
     }
 
+    /// A failed receive: reported (a few times a second at most), the link goes on.
+    fn receive_failed(&self, e: &io::Error) {
+        self.report(
+            "receive failed",
+            Severity::Warning,
+            format_args!("operator link receive: {e}"),
+        );
+    }
+
     fn boot_ms(&self) -> u32 {
         u32::try_from(self.boot.elapsed().as_millis()).unwrap_or(u32::MAX)
     }
@@ -436,9 +444,4 @@ fn statustext(event: &Event) -> MavMessage {
         severity,
         text: event.statustext().into(),
     })
-}
-
-/// Logs an I/O problem of the inbound side without ending the link.
-fn io_warning(what: &str, e: &io::Error) {
-    warn!(error = %e, "operator link {what}");
 }
