@@ -3,7 +3,8 @@
 //!
 //! The examples are run through `cargo run` (cargo builds examples for `cargo test` only when
 //! no test filter is given, so their binaries may be missing or stale otherwise), with
-//! `--release` when this test is an optimised build.
+//! `--release` when this test is an optimised build — or straight from `$SERP_<NAME>_BIN`
+//! when set (the test script points it at the examples its one workspace build made).
 
 use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
@@ -16,14 +17,25 @@ fn scene(name: &str) -> PathBuf {
 }
 
 fn run_example(name: &str, args: &[&str]) -> Output {
+    let prebuilt = std::env::var_os(format!("SERP_{}_BIN", name.to_uppercase()));
+    let mut cmd = match prebuilt {
+        Some(path) => Command::new(path),
+        None => cargo_run(name),
+    };
+    let output = cmd.args(args).output();
+    output.unwrap_or_else(|e| panic!("cannot start cargo for {name}: {e}"))
+}
+
+/// `cargo run --example name --` in this crate, in this test's profile.
+fn cargo_run(name: &str) -> Command {
     let mut cmd = Command::new(env!("CARGO"));
     cmd.current_dir(env!("CARGO_MANIFEST_DIR"))
         .args(["run", "--quiet", "--example", name]);
     if !cfg!(debug_assertions) {
         cmd.arg("--release");
     }
-    let output = cmd.arg("--").args(args).output();
-    output.unwrap_or_else(|e| panic!("cannot start cargo for {name}: {e}"))
+    cmd.arg("--");
+    cmd
 }
 
 fn stdout_lines(output: &Output) -> Vec<Value> {
