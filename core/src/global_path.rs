@@ -10,6 +10,8 @@
 //! `origin + resolution·[x, x + 1) × [y, y + 1)` [m]; `x` counts along world +x, `y` along
 //! world +y.
 
+use crate::distance_field::{Edt, FAR, column_distances};
+use crate::indexed_heap::IndexedHeap;
 use crate::kinematics::Pose;
 use core::f64::consts::SQRT_2;
 use nalgebra::Vector2;
@@ -32,11 +34,6 @@ pub const MAX_SIDE: usize = 1 << 15;
 /// Where a corner-to-corner tie is assumed when walking a segment through cells (in units
 /// of the segment's parameter, 0..1).
 const TIE: f64 = 1e-9;
-/// "No obstacle" seed of the distance transform [cells²]: larger than any squared distance
-/// in a grid of `MAX_SIDE` × `MAX_SIDE` cells, small enough for exact integer arithmetic.
-const FAR: f64 = 1e12;
-/// Marks a heap position as "not in the open list".
-const NOT_OPEN: u32 = u32::MAX;
 /// The 8 neighbour offsets; the first four are the orthogonal ones.
 const NEIGHBOURS: [(i64, i64); 8] = [
     (1, 0),
@@ -278,7 +275,8 @@ impl OccupancyGrid {
         self.dims.index(x, y)
     }
 
-    fn occupied(&self, i: usize) -> bool {
+    /// Whether the cell with linear index `i = y·width + x` is occupied.
+    pub(crate) fn occupied(&self, i: usize) -> bool {
         self.log_odds[i] > 0
     }
 
@@ -589,7 +587,7 @@ impl Costmap {
     /// its nearest occupied cell (two linear sweeps), then along each row the exact 2-D
     /// square-to-square distance (one lower-envelope pass).
     fn update(&mut self, grid: &OccupancyGrid) {
-        self.column_distances(grid);
+        column_distances(grid.dims.width, |i| grid.occupied(i), &mut self.clearance);
         let w = grid.dims.width;
         for y in 0..grid.dims.height {
             let row = y * w..(y + 1) * w;
@@ -600,24 +598,6 @@ impl Costmap {
                 }
                 self.factor[i] = self.factor_at(self.clearance[i]);
             }
-        }
-    }
-
-    /// Fills `clearance` with the distance [cells] from each cell to the nearest occupied
-    /// cell of its column, centre to centre (∞ if none), by a downward then an upward sweep.
-    fn column_distances(&mut self, grid: &OccupancyGrid) {
-        let (w, c) = (grid.dims.width, &mut self.clearance);
-        for i in 0..grid.dims.len() {
-            c[i] = if grid.occupied(i) {
-                0.0
-            } else if i < w {
-                f64::INFINITY
-            } else {
-                c[i - w] + 1.0
-            };
-        }
-        for i in (0..grid.dims.len() - w).rev() {
-            c[i] = c[i].min(c[i + w] + 1.0);
         }
     }
 
@@ -686,90 +666,14 @@ impl Costmap {
     }
 }
 
-/// Exact 1-D squared Euclidean distance transform (Felzenszwalb–Huttenlocher's lower
-/// envelope of parabolas) with its scratch buffers, run along each row of the costmap.
-#[derive(Clone, Debug)]
-struct Edt {
-    /// Input: squared distance at each position (0 on seeds).
-    f: Vec<f64>,
-    /// Output: min over q of (p − q)² + f[q].
-    d: Vec<f64>,
-    /// Positions of the parabolas of the lower envelope.
-    v: Vec<usize>,
-    /// Boundaries between the envelope's parabolas.
-    z: Vec<f64>,
-}
-
-impl Edt {
-    fn new(n: usize) -> Self {
-        Edt {
-            f: vec![0.0; n],
-            d: vec![0.0; n],
-            v: vec![0; n],
-            z: vec![0.0; n + 1],
-        }
-    }
-
-    /// Transforms `f[..n]` into `d[..n]`.
-    fn transform(&mut self, n: usize) {
-        let (f, v, z) = (&self.f, &mut self.v, &mut self.z);
-        let parabola = |q: usize| f[q] + (q * q) as f64;
-        let mut k = 0;
-        v[0] = 0;
-        z[0] = f64::NEG_INFINITY;
-        z[1] = f64::INFINITY;
-        for q in 1..n {
-            // z[0] = −∞, so k stays ≥ 0: every parabola is finite (seeds are at most FAR).
-            let mut s = (parabola(q) - parabola(v[k])) / (2 * (q - v[k])) as f64;
-            while s <= z[k] {
-                k -= 1;
-                s = (parabola(q) - parabola(v[k])) / (2 * (q - v[k])) as f64;
-            }
-            k += 1;
-            v[k] = q;
-            z[k] = s;
-            z[k + 1] = f64::INFINITY;
-        }
-        k = 0;
-        for q in 0..n {
-            while z[k + 1] < q as f64 {
-                k += 1;
-            }
-            let dq = q.abs_diff(v[k]);
-            self.d[q] = (dq * dq) as f64 + f[v[k]];
-        }
-    }
-}
-
-/// An open-list entry: a cell with its costs [cells].
-#[derive(Clone, Copy, Debug)]
-struct Open {
-    /// g + heuristic.
-    f: f64,
-    /// Cost from the start.
-    g: f64,
-    cell: u32,
-}
-
-impl Open {
-    /// Whether self comes before other: lower f, then higher g (nearer the goal).
-    fn before(&self, other: &Open) -> bool {
-        self.f < other.f || (self.f == other.f && self.g > other.g)
-    }
-}
-
-/// A* state: costs, parents, closed flags and the open list, an indexed binary min-heap
-/// with decrease-key, so it holds each cell at most once and never outgrows its capacity
-/// (a heap with lazy deletion could).
+/// A* state: costs, parents, closed flags and the open list (an [`IndexedHeap`] of cells).
 #[derive(Clone, Debug)]
 struct Search {
     /// Cost from the start [cells].
     g: Vec<f64>,
     parent: Vec<u32>,
     closed: Vec<bool>,
-    heap: Vec<Open>,
-    /// Position of each cell in `heap`, or NOT_OPEN.
-    slot: Vec<u32>,
+    open: IndexedHeap,
 }
 
 impl Search {
@@ -778,8 +682,7 @@ impl Search {
             g: vec![f64::INFINITY; n],
             parent: vec![0; n],
             closed: vec![false; n],
-            heap: Vec::with_capacity(n),
-            slot: vec![NOT_OPEN; n],
+            open: IndexedHeap::new(n),
         }
     }
 
@@ -795,9 +698,9 @@ impl Search {
             a + b + (SQRT_2 - 2.0) * a.min(b)
         };
         self.g[start] = 0.0;
-        self.open(start, 0.0, h(start));
+        self.open.push(start, h(start), 0.0);
         let (mut expanded, mut reached_free) = (0, false);
-        while let Some(u) = self.pop() {
+        while let Some(u) = self.open.pop() {
             if u == goal {
                 return Ok(expanded);
             }
@@ -826,7 +729,7 @@ impl Search {
                 if g < self.g[v] {
                     self.g[v] = g;
                     self.parent[v] = u as u32;
-                    self.open(v, g, g + h(v));
+                    self.open.push(v, g + h(v), g);
                 }
             }
         }
@@ -836,68 +739,7 @@ impl Search {
     fn reset(&mut self) {
         self.g.fill(f64::INFINITY);
         self.closed.fill(false);
-        self.slot.fill(NOT_OPEN);
-        self.heap.clear();
-    }
-
-    /// Puts cell i in the open list with costs g and f, or lowers them (they only decrease).
-    fn open(&mut self, i: usize, g: f64, f: f64) {
-        let entry = Open {
-            f,
-            g,
-            cell: i as u32,
-        };
-        if self.slot[i] == NOT_OPEN {
-            self.slot[i] = self.heap.len() as u32;
-            self.heap.push(entry);
-        } else {
-            self.heap[self.slot[i] as usize] = entry;
-        }
-        self.sift_up(self.slot[i] as usize);
-    }
-
-    fn pop(&mut self) -> Option<usize> {
-        let top = self.heap.first()?.cell as usize;
-        let last = self.heap.len() - 1;
-        self.swap(0, last);
-        self.heap.pop();
-        self.slot[top] = NOT_OPEN;
-        self.sift_down(0);
-        Some(top)
-    }
-
-    fn swap(&mut self, a: usize, b: usize) {
-        self.heap.swap(a, b);
-        self.slot[self.heap[a].cell as usize] = a as u32;
-        self.slot[self.heap[b].cell as usize] = b as u32;
-    }
-
-    fn sift_up(&mut self, mut at: usize) {
-        while at > 0 {
-            let parent = (at - 1) / 2;
-            if !self.heap[at].before(&self.heap[parent]) {
-                break;
-            }
-            self.swap(at, parent);
-            at = parent;
-        }
-    }
-
-    fn sift_down(&mut self, mut at: usize) {
-        loop {
-            let (left, right) = (2 * at + 1, 2 * at + 2);
-            let mut first = at;
-            for child in [left, right] {
-                if child < self.heap.len() && self.heap[child].before(&self.heap[first]) {
-                    first = child;
-                }
-            }
-            if first == at {
-                break;
-            }
-            self.swap(at, first);
-            at = first;
-        }
+        self.open.clear();
     }
 }
 
@@ -1182,51 +1024,5 @@ mod tests {
         assert!(clip(Vector2::new(-5.0, 6.0), Vector2::new(15.0, 7.0), size).is_none());
         let inf = Vector2::new(f64::INFINITY, 0.0);
         assert!(clip(Vector2::new(1.0, 1.0), inf, size).is_none());
-    }
-
-    #[test]
-    fn distance_transform_matches_brute_force() {
-        let mut rng = Rng(11);
-        for n in [1, 2, 7, 40] {
-            let mut edt = Edt::new(n);
-            for _ in 0..50 {
-                for q in 0..n {
-                    let seeded = rng.uniform(0.0, 1.0) < 0.2;
-                    edt.f[q] = if seeded {
-                        rng.uniform(0.0, 30.0).floor()
-                    } else {
-                        FAR
-                    };
-                }
-                edt.transform(n);
-                for p in 0..n {
-                    let brute = (0..n)
-                        .map(|q| (p.abs_diff(q).pow(2)) as f64 + edt.f[q])
-                        .fold(f64::INFINITY, f64::min);
-                    assert_eq!(edt.d[p], brute, "n = {n}, p = {p}, f = {:?}", edt.f);
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn open_list_pops_in_key_order_with_decrease_key() {
-        let mut search = Search::new(50);
-        let mut rng = Rng(3);
-        let mut f: Vec<f64> = (0..50).map(|_| rng.uniform(0.0, 10.0)).collect();
-        for (i, &key) in f.iter().enumerate() {
-            search.open(i, 0.0, key);
-        }
-        for i in (0..50).step_by(5) {
-            f[i] -= 5.0;
-            search.open(i, 0.0, f[i]);
-        }
-        let mut popped = Vec::new();
-        while let Some(i) = search.pop() {
-            popped.push(i);
-        }
-        let mut sorted: Vec<usize> = (0..50).collect();
-        sorted.sort_by(|&a, &b| f[a].total_cmp(&f[b]));
-        assert_eq!(popped, sorted);
     }
 }

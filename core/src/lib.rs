@@ -6,8 +6,11 @@
 pub mod ase;
 pub mod banded;
 pub mod closed_loop;
+pub mod distance_field;
 pub mod footprint;
 pub mod global_path;
+pub mod hybrid_astar;
+mod indexed_heap;
 pub mod kinematics;
 pub mod mpc;
 pub mod params;
