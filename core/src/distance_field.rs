@@ -146,6 +146,11 @@ impl DistanceField {
             .then(|| self.distance[cell.y * self.width + cell.x])
     }
 
+    /// Distance [m] at the cell with linear index `i = y·width + x` (in the grid).
+    pub(crate) fn at(&self, i: usize) -> f64 {
+        self.distance[i]
+    }
+
     /// Cell side [m].
     pub fn resolution(&self) -> f64 {
         self.resolution

@@ -1,5 +1,6 @@
 //! Footprint-aware global planning for car-like and diff-drive robots.
 
+pub mod footprint_check;
 pub mod reeds_shepp;
 
 /// Direction of travel along a path.

@@ -1,0 +1,456 @@
+//! Exact collision test of a convex footprint against an occupancy grid, accelerated by the
+//! grid's [`DistanceField`].
+//!
+//! A footprint at a pose collides when its polygon (closed) touches an occupied cell (a
+//! closed square) or leaves the grid's rectangle (the planner never drives off its map).
+//! The test first reads the distance field at the footprint's centre: far enough from every
+//! obstacle for the circumscribed circle → free; an occupied cell's centre inside the
+//! inscribed circle → collision. Only in between does it walk the rows of cells the polygon
+//! overlaps and look each one up, which is exact: a cell is tested if and only if its square
+//! meets the polygon. So the answer has no discretisation error at all (only floating-point
+//! rounding at exact contact).
+
+use crate::distance_field::DistanceField;
+use crate::footprint::Footprint;
+use crate::global_path::OccupancyGrid;
+use crate::kinematics::Pose;
+use core::f64::consts::FRAC_1_SQRT_2;
+use nalgebra::Vector2;
+
+/// How far [m] [`FootprintChecker::clearance`] looks for obstacles: clearances are reported
+/// up to this value.
+pub const CLEARANCE_HORIZON: f64 = 1.0;
+
+/// Collision and clearance queries of one footprint on one grid geometry.
+#[derive(Clone, Debug)]
+pub struct FootprintChecker {
+    footprint: Footprint,
+    /// Centre of the footprint's bounding box in the body frame [m].
+    centre: Vector2<f64>,
+    /// Largest distance from `centre` to a vertex [m].
+    outer: f64,
+    /// Smallest distance from `centre` to an edge line [m] (the largest disc about the
+    /// centre inside the footprint).
+    inner: f64,
+    /// Smallest distance from the body origin (the pose's reference point) to an edge line
+    /// [m]; 0 when the origin is outside the footprint.
+    inner_at_origin: f64,
+}
+
+impl FootprintChecker {
+    /// Queries for `footprint` (body frame, origin = the pose's reference point).
+    pub fn new(footprint: Footprint) -> Self {
+        let v = footprint.vertices();
+        let (lo, hi) = v.iter().fold(
+            (
+                Vector2::repeat(f64::INFINITY),
+                Vector2::repeat(f64::NEG_INFINITY),
+            ),
+            |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+        );
+        let centre = (lo + hi) * 0.5;
+        let outer = v.iter().map(|p| (p - centre).norm()).fold(0.0, f64::max);
+        let inner = edge_distance(v, centre);
+        let inner_at_origin = edge_distance(v, Vector2::zeros()).max(0.0);
+        FootprintChecker {
+            footprint,
+            centre,
+            outer,
+            inner,
+            inner_at_origin,
+        }
+    }
+
+    /// The footprint checked.
+    pub fn footprint(&self) -> &Footprint {
+        &self.footprint
+    }
+
+    /// Radius [m] of the largest disc about the footprint's centre (of its bounding box)
+    /// inside it: half the width for a rectangle.
+    pub fn inscribed_radius(&self) -> f64 {
+        self.inner
+    }
+
+    /// Radius [m] of the smallest disc about the footprint's centre containing it: half the
+    /// diagonal for a rectangle.
+    pub fn circumscribed_radius(&self) -> f64 {
+        self.outer
+    }
+
+    /// Radius [m] of the largest disc about the reference point (the pose's origin) inside
+    /// the footprint (the rear overhang for a car's rectangle, unless it is wider).
+    pub fn inscribed_radius_at_origin(&self) -> f64 {
+        self.inner_at_origin
+    }
+
+    /// World position [m] of the footprint's centre at `pose`.
+    pub fn centre(&self, pose: Pose) -> Vector2<f64> {
+        let (s, c) = pose.theta.sin_cos();
+        let b = self.centre;
+        Vector2::new(pose.x + c * b.x - s * b.y, pose.y + s * b.x + c * b.y)
+    }
+
+    /// Whether the footprint at `pose` touches an occupied cell of `grid` or leaves it
+    /// (exact; see the module documentation). `field` must be computed from `grid`'s
+    /// current occupancy (it is only used to skip the exact test). A non-finite pose
+    /// collides.
+    pub fn collides(&self, grid: &OccupancyGrid, field: &DistanceField, pose: Pose) -> bool {
+        let res = grid.resolution();
+        let c = (self.centre(pose) - grid.origin()) / res;
+        let (w, h) = (grid.width() as f64, grid.height() as f64);
+        if !(c.x >= 0.0 && c.x < w && c.y >= 0.0 && c.y < h) {
+            return true;
+        }
+        let (cx, cy) = (c.x.floor(), c.y.floor());
+        let off = (c - Vector2::new(cx + 0.5, cy + 0.5)).norm();
+        let d = field.at(cy as usize * grid.width() + cx as usize) / res;
+        if d + off < self.inner / res {
+            return true;
+        }
+        let border = c.x.min(c.y).min(w - c.x).min(h - c.y);
+        let outer = self.outer / res;
+        if d - off - FRAC_1_SQRT_2 > outer && border > outer {
+            return false;
+        }
+        self.collides_exactly(grid, pose)
+    }
+
+    /// The exact test: every cell in every row the polygon overlaps.
+    fn collides_exactly(&self, grid: &OccupancyGrid, pose: Pose) -> bool {
+        let mut corners = [Vector2::zeros(); crate::footprint::MAX_VERTICES];
+        let n = self.footprint.world_vertices(pose, &mut corners);
+        let corners = &mut corners[..n];
+        let (w, h) = (grid.width() as f64, grid.height() as f64);
+        for p in corners.iter_mut() {
+            *p = (*p - grid.origin()) / grid.resolution();
+            if !(p.x >= 0.0 && p.x <= w && p.y >= 0.0 && p.y <= h) {
+                return true;
+            }
+        }
+        let (y_lo, y_hi) = corners
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.y), b.max(p.y))
+            });
+        let last_row = grid.height() - 1;
+        let last_column = grid.width() - 1;
+        for row in (y_lo.floor() as usize)..=(y_hi.floor() as usize).min(last_row) {
+            let (a, b) = row_extent(corners, row as f64, row as f64 + 1.0);
+            let first = a.floor() as usize;
+            let last = (b.floor() as usize).min(last_column);
+            let base = row * grid.width();
+            if (first..=last).any(|x| grid.occupied(base + x)) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Exact distance [m] from the footprint at `pose` to the nearest occupied cell of
+    /// `grid` (its square), up to [`CLEARANCE_HORIZON`] (returned when nothing is nearer);
+    /// 0 when the footprint touches an occupied cell. Leaving the grid is not an obstacle
+    /// here. `field` must be computed from `grid`.
+    pub fn clearance(&self, grid: &OccupancyGrid, field: &DistanceField, pose: Pose) -> f64 {
+        let res = grid.resolution();
+        let c = self.centre(pose);
+        let Some(cell) = grid.world_to_cell(c) else {
+            return self.clearance_exactly(grid, pose);
+        };
+        let off = (c - grid.cell_to_world(cell)).norm();
+        let d = field.distance(cell).unwrap_or(0.0);
+        if d - off - res * FRAC_1_SQRT_2 - self.outer >= CLEARANCE_HORIZON {
+            return CLEARANCE_HORIZON;
+        }
+        self.clearance_exactly(grid, pose)
+    }
+
+    /// Polygon-to-square distance to every occupied cell near the footprint.
+    fn clearance_exactly(&self, grid: &OccupancyGrid, pose: Pose) -> f64 {
+        let mut corners = [Vector2::zeros(); crate::footprint::MAX_VERTICES];
+        let n = self.footprint.world_vertices(pose, &mut corners);
+        let corners = &corners[..n];
+        let res = grid.resolution();
+        let (lo, hi) = corners.iter().fold(
+            (
+                Vector2::repeat(f64::INFINITY),
+                Vector2::repeat(f64::NEG_INFINITY),
+            ),
+            |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+        );
+        let to_cell = |v: f64, origin: f64, side: usize| {
+            ((v - origin) / res).floor().clamp(0.0, side as f64 - 1.0) as usize
+        };
+        let o = grid.origin();
+        let reach = CLEARANCE_HORIZON;
+        let (x0, x1) = (
+            to_cell(lo.x - reach, o.x, grid.width()),
+            to_cell(hi.x + reach, o.x, grid.width()),
+        );
+        let (y0, y1) = (
+            to_cell(lo.y - reach, o.y, grid.height()),
+            to_cell(hi.y + reach, o.y, grid.height()),
+        );
+        let mut best = CLEARANCE_HORIZON;
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                if grid.occupied(y * grid.width() + x) {
+                    let lo = o + Vector2::new(x as f64, y as f64) * res;
+                    best = best.min(self.square_distance(pose, corners, lo, res));
+                }
+            }
+        }
+        best
+    }
+
+    /// Distance [m] between the footprint (world `corners` at `pose`) and the square
+    /// `lo + [0, side]²`: 0 when they meet, else the least vertex-to-shape distance.
+    fn square_distance(
+        &self,
+        pose: Pose,
+        corners: &[Vector2<f64>],
+        lo: Vector2<f64>,
+        side: f64,
+    ) -> f64 {
+        let hi = lo + Vector2::repeat(side);
+        let from_square = corners
+            .iter()
+            .map(|p| (p.sup(&lo).inf(&hi) - p).norm())
+            .fold(f64::INFINITY, f64::min);
+        let square = [lo, Vector2::new(hi.x, lo.y), hi, Vector2::new(lo.x, hi.y)];
+        let from_polygon = square
+            .iter()
+            .map(|q| self.footprint.signed_distance(pose, *q))
+            .fold(f64::INFINITY, f64::min);
+        if from_square == 0.0 || from_polygon <= 0.0 || crosses(corners, &square) {
+            0.0
+        } else {
+            from_square.min(from_polygon)
+        }
+    }
+}
+
+/// Whether two convex polygons overlap though neither has a vertex inside the other (they
+/// cross like a plus sign): then some edge pair intersects.
+fn crosses(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> bool {
+    let cross = |o: Vector2<f64>, p: Vector2<f64>, q: Vector2<f64>| {
+        (p - o).x * (q - o).y - (p - o).y * (q - o).x
+    };
+    let edges = |v: &[Vector2<f64>]| {
+        let n = v.len();
+        (0..n)
+            .map(move |i| (v[i], v[(i + 1) % n]))
+            .collect::<heapless::Vec<_, 8>>()
+    };
+    let (ea, eb) = (edges(a), edges(b));
+    ea.iter().any(|&(p, q)| {
+        eb.iter().any(|&(r, s)| {
+            cross(p, q, r) * cross(p, q, s) < 0.0 && cross(r, s, p) * cross(r, s, q) < 0.0
+        })
+    })
+}
+
+/// Smallest distance [m] from body point `p` to the lines of the CCW polygon's edges
+/// (negative when `p` is outside).
+fn edge_distance(v: &[Vector2<f64>], p: Vector2<f64>) -> f64 {
+    let n = v.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (v[i], v[(i + 1) % n]);
+            let e = b - a;
+            let normal = Vector2::new(e.y, -e.x) / e.norm();
+            normal.dot(&(a - p))
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// x-extent [a, b] of the convex polygon `v` (grid coordinates) within the strip
+/// `y0 ≤ y ≤ y1`: the union of its edges clipped to the strip (the polygon's boundary in
+/// the strip, whose x-extent is the region's). Empty strips give (∞, −∞).
+fn row_extent(v: &[Vector2<f64>], y0: f64, y1: f64) -> (f64, f64) {
+    let n = v.len();
+    let (mut a, mut b) = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..n {
+        let (p, q) = (v[i], v[(i + 1) % n]);
+        let (lo, hi) = (p.y.min(q.y), p.y.max(q.y));
+        if hi < y0 || lo > y1 {
+            continue;
+        }
+        let xs = if hi == lo {
+            [p.x, q.x]
+        } else {
+            let x_at = |y: f64| p.x + (q.x - p.x) * (y - p.y) / (q.y - p.y);
+            [x_at(y0.max(lo)), x_at(y1.min(hi))]
+        };
+        for x in xs {
+            a = a.min(x);
+            b = b.max(x);
+        }
+    }
+    (a, b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::global_path::Cell;
+    use crate::test_rng::Rng;
+
+    /// Whether convex polygons `a` and `b` (closed) overlap, by separating axes.
+    fn sat_overlap(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> bool {
+        let separated_by = |poly: &[Vector2<f64>]| {
+            (0..poly.len()).any(|i| {
+                let e = poly[(i + 1) % poly.len()] - poly[i];
+                let axis = Vector2::new(-e.y, e.x);
+                let span = |v: &[Vector2<f64>]| {
+                    v.iter()
+                        .map(|p| axis.dot(p))
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                            (lo.min(x), hi.max(x))
+                        })
+                };
+                let (pa, pb) = (span(a), span(b));
+                pa.1 < pb.0 || pb.1 < pa.0
+            })
+        };
+        !separated_by(a) && !separated_by(b)
+    }
+
+    fn point_segment(p: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+        let e = b - a;
+        let t = ((p - a).dot(&e) / e.norm_squared()).clamp(0.0, 1.0);
+        (a + e * t - p).norm()
+    }
+
+    /// Distance between disjoint convex polygons: the least vertex-to-edge distance.
+    fn polygon_distance(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
+        if sat_overlap(a, b) {
+            return 0.0;
+        }
+        let one_way = |p: &[Vector2<f64>], q: &[Vector2<f64>]| {
+            p.iter()
+                .flat_map(|v| {
+                    (0..q.len()).map(move |i| point_segment(*v, q[i], q[(i + 1) % q.len()]))
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        one_way(a, b).min(one_way(b, a))
+    }
+
+    struct Case {
+        grid: OccupancyGrid,
+        squares: Vec<[Vector2<f64>; 4]>,
+    }
+
+    fn random_grid(rng: &mut Rng, density: f64) -> Case {
+        let (w, h, res) = (40, 30, 0.1);
+        let origin = Vector2::new(rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0));
+        let mut grid = OccupancyGrid::new(origin, res, w, h).unwrap();
+        let mut squares = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                if rng.uniform(0.0, 1.0) < density {
+                    grid.mark_occupied(grid.cell_to_world(Cell { x, y }));
+                    let lo = origin + Vector2::new(x as f64, y as f64) * res;
+                    squares.push([
+                        lo,
+                        lo + Vector2::new(res, 0.0),
+                        lo + Vector2::new(res, res),
+                        lo + Vector2::new(0.0, res),
+                    ]);
+                }
+            }
+        }
+        Case { grid, squares }
+    }
+
+    fn random_pose(rng: &mut Rng, grid: &OccupancyGrid) -> Pose {
+        let o = grid.origin();
+        Pose::new(
+            o.x + rng.uniform(-0.3, 4.3),
+            o.y + rng.uniform(-0.3, 3.3),
+            rng.uniform(-4.0, 4.0),
+        )
+    }
+
+    fn inside_grid(grid: &OccupancyGrid, corners: &[Vector2<f64>]) -> bool {
+        let o = grid.origin();
+        let size = Vector2::new(grid.width() as f64, grid.height() as f64) * grid.resolution();
+        corners
+            .iter()
+            .all(|p| p.x >= o.x && p.y >= o.y && p.x <= o.x + size.x && p.y <= o.y + size.y)
+    }
+
+    #[test]
+    fn collision_test_matches_separating_axes_on_random_grids() {
+        let mut rng = Rng(21);
+        let footprints = [
+            Footprint::rectangle(0.98, 0.745, 0.165).unwrap(),
+            Footprint::rectangle(0.508, 0.43, 0.254).unwrap(),
+            Footprint::rectangle(0.33, 0.12, -0.4).unwrap(),
+        ];
+        let (mut hits, mut misses) = (0, 0);
+        for density in [0.0, 0.003, 0.02, 0.1] {
+            for _ in 0..10 {
+                let case = random_grid(&mut rng, density);
+                let field = DistanceField::new(&case.grid);
+                for fp in &footprints {
+                    let checker = FootprintChecker::new(fp.clone());
+                    for _ in 0..300 {
+                        let pose = random_pose(&mut rng, &case.grid);
+                        let mut corners = [Vector2::zeros(); 4];
+                        fp.world_vertices(pose, &mut corners);
+                        let brute = !inside_grid(&case.grid, &corners)
+                            || case.squares.iter().any(|s| sat_overlap(&corners, s));
+                        assert_eq!(
+                            checker.collides(&case.grid, &field, pose),
+                            brute,
+                            "{pose:?}, density {density}"
+                        );
+                        if brute {
+                            hits += 1;
+                        } else {
+                            misses += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(hits > 1000 && misses > 1000, "{hits} hits, {misses} misses");
+    }
+
+    #[test]
+    fn clearance_matches_brute_force_polygon_distance() {
+        let mut rng = Rng(22);
+        let fp = Footprint::rectangle(0.98, 0.745, 0.165).unwrap();
+        let checker = FootprintChecker::new(fp.clone());
+        for density in [0.003, 0.02] {
+            for _ in 0..10 {
+                let case = random_grid(&mut rng, density);
+                let field = DistanceField::new(&case.grid);
+                for _ in 0..100 {
+                    let pose = random_pose(&mut rng, &case.grid);
+                    let mut corners = [Vector2::zeros(); 4];
+                    fp.world_vertices(pose, &mut corners);
+                    let brute = case
+                        .squares
+                        .iter()
+                        .map(|s| polygon_distance(&corners, s))
+                        .fold(CLEARANCE_HORIZON, f64::min);
+                    let got = checker.clearance(&case.grid, &field, pose);
+                    assert!((got - brute).abs() < 1e-9, "{pose:?}: {got} vs {brute}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn radii_of_a_rectangle() {
+        let checker = FootprintChecker::new(Footprint::rectangle(0.98, 0.745, 0.165).unwrap());
+        assert!((checker.inscribed_radius() - 0.3725).abs() < 1e-12);
+        assert!((checker.circumscribed_radius() - 0.49_f64.hypot(0.3725)).abs() < 1e-12);
+        assert!((checker.inscribed_radius_at_origin() - 0.165).abs() < 1e-12);
+        let c = checker.centre(Pose::new(1.0, 2.0, core::f64::consts::FRAC_PI_2));
+        assert!((c - Vector2::new(1.0, 2.0 + 0.325)).norm() < 1e-12);
+    }
+}
