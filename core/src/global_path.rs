@@ -35,7 +35,7 @@ pub const MAX_SIDE: usize = 1 << 15;
 /// of the segment's parameter, 0..1).
 const TIE: f64 = 1e-9;
 /// The 8 neighbour offsets; the first four are the orthogonal ones.
-const NEIGHBOURS: [(i64, i64); 8] = [
+pub(crate) const NEIGHBOURS: [(i64, i64); 8] = [
     (1, 0),
     (-1, 0),
     (0, 1),

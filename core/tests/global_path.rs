@@ -19,30 +19,9 @@ use std::time::Instant;
 #[path = "support/counting_alloc.rs"]
 mod counting_alloc;
 use counting_alloc::counted;
-
-/// Xorshift64 generator (deterministic random grids).
-struct XorShift(u64);
-
-impl XorShift {
-    fn next(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        self.0 = x;
-        x
-    }
-
-    /// Uniform in [lo, hi).
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Uniform in 0..n.
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-}
+#[path = "support/xorshift.rs"]
+mod xorshift;
+use xorshift::XorShift;
 
 /// Points every `step` metres from a to b.
 fn line(a: Vector2<f64>, b: Vector2<f64>, step: f64, out: &mut Vec<Vector2<f64>>) {
