@@ -10,12 +10,15 @@
 mod brute_footprint;
 #[path = "support/counting_alloc.rs"]
 mod counting_alloc;
+#[path = "support/maps.rs"]
+mod maps;
 
 use brute_footprint::{collides, occupied_squares};
 use core::f64::consts::{FRAC_PI_2, PI};
 use counting_alloc::counted;
+use maps::{Rect, small_diff};
 use nalgebra::Vector2;
-use serp_core::global_path::{Cell, OccupancyGrid};
+use serp_core::global_path::OccupancyGrid;
 use serp_core::hybrid_astar::{
     Direction, FootprintPlanner, Goal, HybridConfig, HybridError, PathPoint, PathSummary,
 };
@@ -24,46 +27,13 @@ use serp_core::vehicle::VehicleProfile;
 
 const RES: f64 = 0.1;
 
-/// An axis-aligned box lo–hi [m].
-#[derive(Clone, Copy)]
-struct Rect(f64, f64, f64, f64);
-
-impl Rect {
-    fn contains(&self, p: Vector2<f64>) -> bool {
-        (self.0..self.2).contains(&p.x) && (self.1..self.3).contains(&p.y)
-    }
-}
-
-/// A `w` × `h` m map of 0.1 m cells at the origin: every cell whose centre is outside all
-/// `free` boxes, or inside a `walls` box, is occupied.
+/// A `w` × `h` m map of 0.1 m cells (see `maps::map`).
 fn map(w: f64, h: f64, free: &[Rect], walls: &[Rect]) -> OccupancyGrid {
-    let cells = |m: f64| (m / RES).round() as usize;
-    let mut grid = OccupancyGrid::new(Vector2::zeros(), RES, cells(w), cells(h)).unwrap();
-    for y in 0..grid.height() {
-        for x in 0..grid.width() {
-            let c = grid.cell_to_world(Cell { x, y });
-            let open = free.iter().any(|r| r.contains(c)) && !walls.iter().any(|r| r.contains(c));
-            if !open {
-                grid.mark_occupied(c);
-            }
-        }
-    }
-    grid
+    maps::map(w, h, RES, free, walls).unwrap()
 }
 
 fn hunter() -> VehicleProfile {
     VehicleProfile::hunter2()
-}
-
-/// A 0.508 × 0.430 m diff-drive base.
-fn small_diff() -> VehicleProfile {
-    VehicleProfile {
-        kinematics: Kinematics::DiffDrive,
-        length: 0.508,
-        width: 0.43,
-        rear_overhang: 0.254,
-        ..VehicleProfile::scout_mini()
-    }
 }
 
 fn plan_with(

@@ -80,12 +80,16 @@ pub struct Goal {
 /// it changes direction. So paths keep clear of obstacles where there is room (the factor
 /// decays with clearance like Nav2's inflation layer) but still pass where there is little.
 ///
-/// **Heuristic**: the larger of the obstacle-free Reeds–Shepp length to the goal (the
-/// straight-line distance for a goal without heading) and the 8-connected grid distance
-/// from the goal with obstacles inflated by the largest disc about the reference point
-/// inside the footprint (see `obstacle_heuristic`). Both ignore the cost factors; the grid
-/// distance is measured between cell centres, so the heuristic may overestimate by up to
-/// about a cell (Hybrid-A* is not optimal anyway).
+/// **Heuristic**: the larger of the obstacle-free Reeds–Shepp length to the goal (within 4
+/// turning radii of a goal with heading; elsewhere, and for a goal without heading, the
+/// straight-line distance) and a grid cost: an 8-connected Dijkstra from the goal, for the
+/// reference point, with obstacles inflated by the largest disc about that point inside
+/// the footprint, each step weighted by the obstacle-cost factor above read at the cell
+/// (as if the footprint's centre were there), like Nav2's cost-aware obstacle heuristic.
+/// The grid cost is an estimate, not a bound (cells are measured centre to centre, and the
+/// factor is read at the reference point), so the search is not strictly optimal; Hybrid-A*
+/// is not anyway, and the estimate keeps expansions low. A start the grid cost cannot reach
+/// has no way through (the inflation never closes a passage a collision-free pose uses).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HybridConfig {
     /// Heading bins of the search lattice (e.g. 72: 5° each), in 4..=1024.
@@ -106,6 +110,10 @@ pub struct HybridConfig {
     /// expansions, with h the heuristic of the node just expanded: every expansion near the
     /// goal, rarely far from it. > 0.
     pub analytic_ratio: f64,
+    /// Longest Reeds–Shepp shot accepted [m], > 0: a shot ignores the obstacle cost (it only
+    /// has to be collision-free), so a long one could graze a door frame the search would
+    /// have passed through the middle of; like Nav2's `analytic_expansion_max_length`.
+    pub analytic_max_length: f64,
     /// Most search nodes (distinct (cell, heading bin) states reached) per plan, ≥ 1.
     pub max_nodes: usize,
     /// A node this close to the goal position ends the search [m], ≥ 0.
@@ -135,6 +143,7 @@ impl HybridConfig {
             cost_penalty: 2.0,
             cost_decay: 5.0,
             analytic_ratio: 3.5,
+            analytic_max_length: 3.0,
             max_nodes: 200_000,
             goal_tolerance: 0.1,
             heading_tolerance: 5f64.to_radians(),
@@ -159,6 +168,7 @@ impl HybridConfig {
         let positive = [
             ("turning_radius", self.turning_radius),
             ("analytic_ratio", self.analytic_ratio),
+            ("analytic_max_length", self.analytic_max_length),
         ];
         for (what, value) in positive {
             if !(value > 0.0 && value.is_finite()) {

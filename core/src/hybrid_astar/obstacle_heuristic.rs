@@ -1,6 +1,7 @@
-//! The obstacle-aware half of the Hybrid-A* heuristic: an 8-connected Dijkstra distance
-//! from the goal over the grid, for the pose's reference point, with obstacles inflated by
-//! the largest disc about that point that fits in the footprint.
+//! The obstacle-aware half of the Hybrid-A* heuristic: an 8-connected Dijkstra cost from
+//! the goal over the grid, for the pose's reference point, with obstacles inflated by the
+//! largest disc about that point that fits in the footprint, and each step weighted by an
+//! obstacle-cost factor read at the cell (as Nav2's cost-aware obstacle heuristic does).
 //!
 //! A cell is passable unless its distance-field value proves that no collision-free pose
 //! can put the reference point anywhere in it, so the relaxation never closes a way the
@@ -14,7 +15,7 @@ use crate::global_path::NEIGHBOURS;
 use crate::indexed_heap::IndexedHeap;
 use core::f64::consts::{FRAC_1_SQRT_2, SQRT_2};
 
-/// Dijkstra distances [m] from the goal's cell, ∞ where unreachable. 16 bytes per cell
+/// Dijkstra costs [m] from the goal's cell, ∞ where unreachable. 16 bytes per cell
 /// plus the open list's 28.
 #[derive(Clone, Debug)]
 pub(crate) struct ObstacleHeuristic {
@@ -35,8 +36,15 @@ impl ObstacleHeuristic {
         }
     }
 
-    /// Recomputes the distances from cell index `goal` with inflation radius `radius` [m].
-    pub(crate) fn compute(&mut self, field: &DistanceField, goal: usize, radius: f64) {
+    /// Recomputes the costs from cell index `goal` with inflation radius `radius` [m]; a
+    /// step into cell v costs its length times `factor(distance field at v)` (≥ 1).
+    pub(crate) fn compute(
+        &mut self,
+        field: &DistanceField,
+        goal: usize,
+        radius: f64,
+        factor: impl Fn(f64) -> f64,
+    ) {
         let res = field.resolution();
         let closed_below = radius - (FRAC_1_SQRT_2 - 0.5) * res;
         self.distance.fill(f64::INFINITY);
@@ -55,7 +63,8 @@ impl ObstacleHeuristic {
                 if field.at(v) <= closed_below {
                     continue;
                 }
-                let step = if dx != 0 && dy != 0 { SQRT_2 } else { 1.0 } * res;
+                let length = if dx != 0 && dy != 0 { SQRT_2 } else { 1.0 } * res;
+                let step = length * factor(field.at(v));
                 let d = self.distance[u] + step;
                 if d < self.distance[v] {
                     self.distance[v] = d;
@@ -65,7 +74,7 @@ impl ObstacleHeuristic {
         }
     }
 
-    /// Distance [m] from cell index `i` to the goal (∞ if unreachable).
+    /// Cost [m] from cell index `i` to the goal (∞ if unreachable).
     pub(crate) fn at(&self, i: usize) -> f64 {
         self.distance[i]
     }

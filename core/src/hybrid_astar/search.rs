@@ -15,6 +15,11 @@ use nalgebra::Vector2;
 const NONE: u32 = u32::MAX;
 /// Motion of the start node (it has no primitive).
 const START: u8 = u8::MAX;
+/// Beyond this many turning radii from the goal, the free-space heuristic is the
+/// straight-line distance instead of the Reeds–Shepp length: they differ by a bounded
+/// heading term that the grid distance mostly covers there, and the Reeds–Shepp length
+/// costs about as much as the rest of an expansion.
+const REEDS_SHEPP_RANGE: f64 = 4.0;
 
 /// A motion primitive: an arc at the minimum radius or a straight, of signed length [m].
 #[derive(Clone, Copy, Debug)]
@@ -65,6 +70,8 @@ pub(crate) struct HybridSearch {
     primitives: [Primitive; 6],
     /// Samples checked (and written) per primitive, at most a cell apart.
     substeps: usize,
+    /// Body-frame pose of sample k (1-based) of primitive m, at `m·substeps + k − 1`.
+    offsets: Vec<Pose>,
     /// Node of each (cell, heading bin) state, or NONE.
     state_node: Vec<u32>,
     nodes: Vec<Node>,
@@ -122,6 +129,16 @@ impl HybridSearch {
                 length: sign * arc,
             };
         }
+        let substeps = (arc / res).ceil() as usize;
+        let offsets = primitives
+            .iter()
+            .flat_map(|p| {
+                (1..=substeps).map(move |k| {
+                    let l = p.length * (k as f64 / substeps as f64);
+                    advance(Pose::default(), p.steer, l, radius)
+                })
+            })
+            .collect();
         Ok(HybridSearch {
             width,
             height,
@@ -130,7 +147,8 @@ impl HybridSearch {
             bins: config.heading_bins,
             radius,
             primitives,
-            substeps: (arc / res).ceil() as usize,
+            substeps,
+            offsets,
             state_node: vec![NONE; states as usize],
             nodes: Vec::with_capacity(config.max_nodes),
             open: IndexedHeap::new(config.max_nodes),
@@ -168,8 +186,18 @@ impl HybridSearch {
         let goal_cell = self
             .cell_index(goal.position)
             .ok_or(HybridError::GoalOutside)?;
-        self.heuristic
-            .compute(field, goal_cell, checker.inscribed_radius_at_origin());
+        let factor = |d: f64| {
+            obstacle_factor(
+                config,
+                d - 0.5 * grid.resolution() - checker.inscribed_radius(),
+            )
+        };
+        self.heuristic.compute(
+            field,
+            goal_cell,
+            checker.inscribed_radius_at_origin(),
+            factor,
+        );
         let found = self.search(&q, start)?;
         self.write(found, out)
     }
@@ -221,10 +249,13 @@ impl HybridSearch {
         let Some(cell) = self.cell_index(Vector2::new(pose.x, pose.y)) else {
             return f64::INFINITY;
         };
+        let straight = (q.goal.position - Vector2::new(pose.x, pose.y)).norm();
         let free_space = match q.goal.heading {
-            Some(heading) => reeds_shepp::shortest(pose, q.goal_pose(heading), self.radius)
-                .map_or(0.0, |p| p.length()),
-            None => (q.goal.position - Vector2::new(pose.x, pose.y)).norm(),
+            Some(heading) if straight <= REEDS_SHEPP_RANGE * self.radius => {
+                reeds_shepp::shortest(pose, q.goal_pose(heading), self.radius)
+                    .map_or(straight, |p| p.length())
+            }
+            _ => straight,
         };
         free_space.max(self.heuristic.at(cell))
     }
@@ -308,6 +339,7 @@ impl HybridSearch {
         paths
             .into_iter()
             .flatten()
+            .filter(|p| p.length() <= q.config.analytic_max_length)
             .find(|p| p.sample(pose, self.resolution, |s, _| !q.collides(s)))
     }
 
@@ -316,7 +348,7 @@ impl HybridSearch {
     fn expand(&mut self, q: &Query, u: usize) -> Result<(), usize> {
         let node = self.nodes[u];
         for (m, prim) in self.primitives.into_iter().enumerate() {
-            let Some(end) = self.follow(q, node.pose, prim) else {
+            let Some(end) = self.follow(q, node.pose, m) else {
                 continue;
             };
             let Some(state) = self.state(end) else {
@@ -382,11 +414,11 @@ impl HybridSearch {
         Ok(())
     }
 
-    /// The end pose of `prim` from `pose`, or None when a sample along it collides.
-    fn follow(&self, q: &Query, pose: Pose, prim: Primitive) -> Option<Pose> {
+    /// The end pose of primitive `m` from `pose`, or None when a sample along it collides.
+    fn follow(&self, q: &Query, pose: Pose, m: usize) -> Option<Pose> {
         let mut end = pose;
         for k in 1..=self.substeps {
-            end = self.sample(pose, prim, k);
+            end = self.sample(pose, m, k);
             if q.collides(end) {
                 return None;
             }
@@ -394,10 +426,15 @@ impl HybridSearch {
         Some(end)
     }
 
-    /// Sample `k` of `substeps` along `prim` from `pose`.
-    fn sample(&self, pose: Pose, prim: Primitive, k: usize) -> Pose {
-        let l = prim.length * (k as f64 / self.substeps as f64);
-        advance(pose, prim.steer, l, self.radius)
+    /// Sample `k` of `substeps` along primitive `m` from `pose`.
+    fn sample(&self, pose: Pose, m: usize, k: usize) -> Pose {
+        let d = self.offsets[m * self.substeps + k - 1];
+        let (sin, cos) = pose.theta.sin_cos();
+        Pose::new(
+            pose.x + cos * d.x - sin * d.y,
+            pose.y + sin * d.x + cos * d.y,
+            pose.theta + d.theta,
+        )
     }
 
     /// Cost [m] of driving `prim` from `from` to `end` (see `HybridConfig`).
@@ -406,7 +443,7 @@ impl HybridSearch {
         let clearance = self.cell_index(q.checker.centre(end)).map_or(0.0, |i| {
             q.field.at(i) - 0.5 * self.resolution - q.checker.inscribed_radius()
         });
-        let obstacle = 1.0 + c.cost_penalty * (-c.cost_decay * clearance.max(0.0)).exp();
+        let obstacle = obstacle_factor(c, clearance);
         let turn = if prim.steer == Steer::Straight {
             1.0
         } else {
@@ -465,12 +502,12 @@ impl HybridSearch {
         });
         for &n in &self.chain[1..] {
             let node = self.nodes[n as usize];
-            let prim = self.primitives[node.motion as usize];
+            let m = node.motion as usize;
             let from = self.nodes[node.parent as usize].pose;
             for k in 1..=self.substeps {
                 out.push(PathPoint {
-                    pose: self.sample(from, prim, k),
-                    direction: prim.direction(),
+                    pose: self.sample(from, m, k),
+                    direction: self.primitives[m].direction(),
                 });
             }
         }
@@ -493,4 +530,10 @@ impl HybridSearch {
             analytic: found.shot.is_some(),
         })
     }
+}
+
+/// The obstacle-cost factor on a step's length at clearance estimate `clearance` [m] (see
+/// `HybridConfig`).
+fn obstacle_factor(c: &HybridConfig, clearance: f64) -> f64 {
+    1.0 + c.cost_penalty * (-c.cost_decay * clearance.max(0.0)).exp()
 }

@@ -1,0 +1,239 @@
+//! Planning-time benchmark of the footprint-aware global planner
+//! (`cargo bench -p serp-core --bench global_plan`).
+//!
+//! On a 30 × 20 m grid of 0.1 m cells (300 × 200), three maps: (a) a 2.8 m-wide straight
+//! corridor crossed by a wall with a 1.1 m door, (b) a 2.8 m-wide L-shaped corridor with a
+//! 1.1 m door on its second leg, (c) an open field with a 4.5 × 4.5 m patch of posts of
+//! radius 0.075 m filling about 15 % of its cells (like the BARN benchmark's worlds; the
+//! posts sit on a quasi-random R2 sequence), the start 1 m below the patch and the goal
+//! 10 m ahead. Each is planned for the Hunter 2.0 (Hybrid-A*) and a 0.508 × 0.430 m
+//! diff-drive base (grid A*), RUNS times after WARMUP, each plan recomputing the distance
+//! field. Prints median / p99 / max [ms] with the plan's figures, then one JSON line. No
+//! criterion: a plain binary (`harness = false`).
+
+use core::f64::consts::FRAC_PI_2;
+use nalgebra::Vector2;
+use serde_json::json;
+use serp_core::closed_loop::Timing;
+use serp_core::global_path::{Cell, OccupancyGrid};
+use serp_core::hybrid_astar::{FootprintPlanner, Goal, HybridConfig, PathPoint, PathSummary};
+use serp_core::kinematics::Pose;
+use serp_core::vehicle::VehicleProfile;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[path = "../tests/support/maps.rs"]
+mod maps;
+use maps::{Rect, small_diff};
+
+const WARMUP: usize = 3;
+const RUNS: usize = 30;
+const RES: f64 = 0.1;
+/// Grid size [cells].
+const WIDTH: usize = 300;
+const HEIGHT: usize = 200;
+/// Radius of a post [m] and the fill aimed at in the patch.
+const POST_RADIUS: f64 = 0.075;
+const FILL: f64 = 0.15;
+
+/// One benchmark map.
+struct Case {
+    name: &'static str,
+    grid: OccupancyGrid,
+    start: Pose,
+    goal: Goal,
+}
+
+/// Measured figures of one (map, robot) pair.
+struct Measured {
+    case: &'static str,
+    robot: &'static str,
+    plan: Timing,
+    summary: PathSummary,
+}
+
+fn main() -> ExitCode {
+    let cases = match cases() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("global_plan bench: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let robots = [
+        ("hunter2", VehicleProfile::hunter2()),
+        ("diff 0.51x0.43", small_diff()),
+    ];
+    let mut results = Vec::new();
+    for case in &cases {
+        for (robot, profile) in &robots {
+            match run(case, profile) {
+                Ok((plan, summary)) => results.push(Measured {
+                    case: case.name,
+                    robot,
+                    plan,
+                    summary,
+                }),
+                Err(e) => {
+                    eprintln!("global_plan bench: {} / {robot}: {e}", case.name);
+                    return ExitCode::FAILURE;
+                }
+            }
+        }
+    }
+    print_table(&results);
+    print_json(&results);
+    ExitCode::SUCCESS
+}
+
+/// Plans WARMUP + RUNS times and times the last RUNS.
+fn run(case: &Case, profile: &VehicleProfile) -> Result<(Timing, PathSummary), String> {
+    let config = HybridConfig::for_profile(profile);
+    let mut planner =
+        FootprintPlanner::new(&case.grid, profile, config).map_err(|e| e.to_string())?;
+    let mut out: Vec<PathPoint> = Vec::with_capacity(8000);
+    let mut times = Vec::with_capacity(RUNS);
+    let mut last = None;
+    for k in 0..WARMUP + RUNS {
+        let began = Instant::now();
+        let result = planner.plan(&case.grid, case.start, case.goal, &mut out);
+        let elapsed = began.elapsed().as_secs_f64() * 1e3;
+        let summary = result.map_err(|e| e.to_string())?;
+        if k >= WARMUP {
+            times.push(elapsed);
+        }
+        last = Some(summary);
+    }
+    let summary = last.ok_or("no runs")?;
+    Ok((Timing::of(&mut times), summary))
+}
+
+/// A 30 × 20 m grid of 0.1 m cells (see `maps::map`).
+fn map(free: &[Rect], walls: &[Rect]) -> Result<OccupancyGrid, String> {
+    let (w, h) = (WIDTH as f64 * RES, HEIGHT as f64 * RES);
+    maps::map(w, h, RES, free, walls).ok_or_else(|| "invalid map size".to_string())
+}
+
+fn cases() -> Result<Vec<Case>, String> {
+    let door = map(
+        &[Rect(1.0, 8.6, 29.0, 11.4)],
+        &[Rect(15.0, 8.6, 15.2, 9.5), Rect(15.0, 10.6, 15.2, 11.4)],
+    )?;
+    let l_turn = map(
+        &[Rect(1.0, 2.0, 20.0, 4.8), Rect(17.2, 2.0, 20.0, 19.0)],
+        &[Rect(17.2, 11.0, 18.0, 11.2), Rect(19.1, 11.0, 20.0, 11.2)],
+    )?;
+    let mut posts = map(&[Rect(0.5, 0.5, 29.5, 19.5)], &[])?;
+    add_posts(&mut posts, (12.75, 8.0), 4.5);
+    Ok(vec![
+        Case {
+            name: "corridor + 1.1 m door",
+            grid: door,
+            start: Pose::new(3.0, 10.0, 0.0),
+            goal: to(27.0, 10.0, Some(0.0)),
+        },
+        Case {
+            name: "L-turn + 1.1 m door",
+            grid: l_turn,
+            start: Pose::new(3.0, 3.4, 0.0),
+            goal: to(18.6, 17.0, Some(FRAC_PI_2)),
+        },
+        Case {
+            name: "posts 15 % (BARN-like)",
+            grid: posts,
+            start: Pose::new(15.0, 7.0, FRAC_PI_2),
+            goal: to(15.0, 17.0, Some(FRAC_PI_2)),
+        },
+    ])
+}
+
+fn to(x: f64, y: f64, heading: Option<f64>) -> Goal {
+    Goal {
+        position: Vector2::new(x, y),
+        heading,
+    }
+}
+
+/// Adds posts at the points of the R2 quasi-random sequence in the `side`-metre square at
+/// `corner` until FILL of its cells are occupied (a cell is occupied when a post overlaps
+/// it).
+fn add_posts(grid: &mut OccupancyGrid, corner: (f64, f64), side: f64) {
+    let (a1, a2) = (0.754_877_666_246_692_7, 0.569_840_290_998_053_2);
+    let cells = (side / RES).round() as usize;
+    let first = grid.world_to_cell(Vector2::new(corner.0, corner.1));
+    let Some(first) = first else { return };
+    let mut filled = 0;
+    for i in 1.. {
+        if filled as f64 >= FILL * (cells * cells) as f64 {
+            break;
+        }
+        let (u, v) = ((i as f64 * a1).fract(), (i as f64 * a2).fract());
+        let centre = Vector2::new(corner.0 + u * side, corner.1 + v * side);
+        for y in first.y..first.y + cells {
+            for x in first.x..first.x + cells {
+                let cell = Cell { x, y };
+                let c = grid.cell_to_world(cell);
+                let near = (centre - c).abs() - Vector2::repeat(0.5 * RES);
+                let touches = near.sup(&Vector2::zeros()).norm() <= POST_RADIUS;
+                if touches && !grid.is_occupied(cell) {
+                    grid.mark_occupied(c);
+                    filled += 1;
+                }
+            }
+        }
+    }
+}
+
+fn print_table(results: &[Measured]) {
+    println!(
+        "serp-core global planner benchmark: 300 x 200 cells of 0.1 m, {RUNS} plans after \
+         {WARMUP} warm-up, times in ms"
+    );
+    println!(
+        "{:<24} {:<15} {:>7} {:>7} {:>7} {:>9} {:>9} {:>8} {:>6} {:>9} {:>8}",
+        "map",
+        "robot",
+        "p50",
+        "p99",
+        "max",
+        "expanded",
+        "nodes",
+        "length",
+        "cusps",
+        "clear m",
+        "shot"
+    );
+    for r in results {
+        let s = &r.summary;
+        println!(
+            "{:<24} {:<15} {:>7.2} {:>7.2} {:>7.2} {:>9} {:>9} {:>8.2} {:>6} {:>9.3} {:>8}",
+            r.case,
+            r.robot,
+            r.plan.median,
+            r.plan.p99,
+            r.plan.max,
+            s.expanded,
+            s.nodes,
+            s.length,
+            s.cusps,
+            s.min_clearance,
+            s.analytic
+        );
+    }
+}
+
+fn print_json(results: &[Measured]) {
+    let rows: Vec<_> = results
+        .iter()
+        .map(|r| {
+            let s = &r.summary;
+            json!({
+                "map": r.case, "robot": r.robot, "runs": RUNS,
+                "plan_ms": {"median": r.plan.median, "p99": r.plan.p99, "max": r.plan.max},
+                "expanded": s.expanded, "nodes": s.nodes, "length_m": s.length,
+                "cusps": s.cusps, "min_clearance_m": s.min_clearance, "analytic": s.analytic,
+            })
+        })
+        .collect();
+    println!("{}", json!({ "bench": "global_plan", "cases": rows }));
+}
