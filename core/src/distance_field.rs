@@ -3,7 +3,7 @@
 //!
 //! [`DistanceField`] is what footprint collision checks and obstacle costs read; the
 //! building blocks (a per-column sweep and Felzenszwalb–Huttenlocher's exact 1-D squared
-//! transform, [`Edt`]) are shared with the [`GridPlanner`](crate::global_path::GridPlanner)'s
+//! transform, `Edt`) are shared with the [`GridPlanner`](crate::global_path::GridPlanner)'s
 //! square-to-square costmap. Everything is sized at construction; updates do not allocate.
 
 use crate::global_path::{Cell, OccupancyGrid};

@@ -120,3 +120,32 @@ fn radii_of_the_hunter_rectangle() {
     let c = checker.centre(Pose::new(1.0, 2.0, core::f64::consts::FRAC_PI_2));
     assert!((c - Vector2::new(1.0, 2.0 + 0.325)).norm() < 1e-12);
 }
+
+/// The Hybrid-A* grid heuristic closes a cell only when its distance-field value is at most
+/// `r − (1/√2 − 1/2)·resolution` (r: the largest disc about the reference point inside the
+/// footprint): no collision-free pose may have its reference point in such a cell.
+#[test]
+fn no_free_pose_has_its_reference_point_in_a_cell_the_heuristic_closes() {
+    let mut rng = Rng(23);
+    let fp = Footprint::rectangle(0.98, 0.745, 0.165).unwrap();
+    let checker = FootprintChecker::new(fp.clone());
+    let closed_below =
+        checker.inscribed_radius_at_origin() - (core::f64::consts::FRAC_1_SQRT_2 - 0.5) * 0.1;
+    let mut tight = 0;
+    for _ in 0..40 {
+        let grid = random_grid(&mut rng, 0.01);
+        let squares = occupied_squares(&grid);
+        let field = DistanceField::new(&grid);
+        for _ in 0..1000 {
+            let pose = random_pose(&mut rng, &grid);
+            if collides(&grid, &squares, &fp, pose) {
+                continue;
+            }
+            let cell = grid.world_to_cell(Vector2::new(pose.x, pose.y)).unwrap();
+            let d = field.distance(cell).unwrap();
+            assert!(d > closed_below, "{pose:?}: field {d} in a closed cell");
+            tight += usize::from(d < closed_below + 0.1);
+        }
+    }
+    assert!(tight > 10, "only {tight} free poses near the bound");
+}

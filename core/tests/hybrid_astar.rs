@@ -20,7 +20,7 @@ use maps::{Rect, small_diff};
 use nalgebra::Vector2;
 use serp_core::global_path::OccupancyGrid;
 use serp_core::hybrid_astar::{
-    Direction, FootprintPlanner, Goal, HybridConfig, HybridError, PathPoint, PathSummary,
+    Direction, FootprintPlanner, Goal, HybridConfig, HybridError, PathPoint, PathSummary, segments,
 };
 use serp_core::kinematics::{Kinematics, Pose, wrap_angle};
 use serp_core::vehicle::VehicleProfile;
@@ -207,6 +207,37 @@ fn hunter_turns_round_in_a_corridor_with_cusps() {
     let summary = result.expect("a U-turn");
     assert_sound(&grid, &hunter(), start, goal, &summary, &path);
     assert!(summary.cusps >= 1, "{summary:?}");
+    let stretches: Vec<&[PathPoint]> = segments(&path).collect();
+    assert_eq!(stretches.len(), summary.cusps + 1);
+    assert_eq!(
+        stretches.iter().map(|s| s.len() - 1).sum::<usize>(),
+        path.len() - 1
+    );
+    for pair in stretches.windows(2) {
+        assert_eq!(
+            pair[0][pair[0].len() - 1],
+            pair[1][0],
+            "stretches share the cusp"
+        );
+    }
+    for s in &stretches {
+        assert!(s[1..].iter().all(|p| p.direction == s[1].direction));
+    }
+}
+
+#[test]
+fn segments_of_short_paths() {
+    let point = |direction| PathPoint {
+        pose: Pose::default(),
+        direction,
+    };
+    assert_eq!(segments(&[]).count(), 0);
+    let one = [point(Direction::Forward)];
+    assert_eq!(segments(&one).collect::<Vec<_>>(), [&one[..]]);
+    let (f, r) = (Direction::Forward, Direction::Reverse);
+    let path = [point(r), point(r), point(f), point(f), point(r)];
+    let lengths: Vec<usize> = segments(&path).map(<[PathPoint]>::len).collect();
+    assert_eq!(lengths, [2, 3, 2]);
 }
 
 #[test]

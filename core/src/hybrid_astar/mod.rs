@@ -15,10 +15,14 @@
 //!   accepted when all its samples are collision-free.
 //! - **Diff-drive** ([`Kinematics::DiffDrive`]): the robot turns in place, so the
 //!   [`GridPlanner`] is used on the grid inflated by half the width plus
-//!   [`HybridConfig::diff_margin`]; its polyline is sampled at the grid resolution with the
-//!   heading along each segment, all forward. The footprint's corners may still touch
+//!   [`HybridConfig::diff_margin`], its soft band `1 / cost_decay` wide (at most 1 m) and
+//!   weighted `cost_penalty` (a linear fall-off standing in for the exponential one); its
+//!   polyline is sampled at the grid resolution with the heading along each segment, all
+//!   forward. The footprint's corners may still touch
 //!   obstacles at corners of the path (the MPC keeps the exact footprint clear); the summary's
 //!   [`PathSummary::min_clearance`] reports it (0 then).
+//!
+//! [`segments`] splits a path at its cusps into stretches of one direction.
 //!
 //! Everything is sized at construction from the grid and the configuration;
 //! [`FootprintPlanner::plan`] does not allocate (see [`FootprintPlanner::new`] for the
@@ -310,6 +314,34 @@ enum Engine {
     },
 }
 
+/// The stretches of constant direction of `path`, in order: consecutive stretches share
+/// the cusp point (the last point of one is the first of the next), so each can be handed
+/// to a path tracker on its own. A path without cusps is one stretch; an empty path has
+/// none.
+pub fn segments(path: &[PathPoint]) -> impl Iterator<Item = &[PathPoint]> {
+    let mut from = 0;
+    core::iter::from_fn(move || {
+        if from >= path.len() {
+            return None;
+        }
+        let Some(next) = path.get(from + 1) else {
+            from = path.len();
+            return Some(path);
+        };
+        let mut end = from + 1;
+        while end + 1 < path.len() && path[end + 1].direction == next.direction {
+            end += 1;
+        }
+        let stretch = &path[from..=end];
+        from = if end + 1 < path.len() {
+            end
+        } else {
+            path.len()
+        };
+        Some(stretch)
+    })
+}
+
 /// Footprint-aware global planner (see the module documentation).
 #[derive(Clone, Debug)]
 pub struct FootprintPlanner {
@@ -324,8 +356,8 @@ impl FootprintPlanner {
     /// `profile`.
     ///
     /// Memory: car-like, 4 bytes per cell and heading bin (the state index: 288 bytes per
-    /// cell with 72 bins, 17 MB for 300 × 200 cells), 52 bytes more per cell (distance field
-    /// and heuristic), and about 84 bytes per node of `max_nodes` (16.8 MB for 200 000).
+    /// cell with 72 bins, 17.3 MB for 300 × 200 cells), 44 bytes more per cell (distance
+    /// field and grid heuristic), and 80 bytes per node of `max_nodes` (16 MB for 200 000).
     /// Diff-drive: the [`GridPlanner`]'s 65 bytes per cell, 24 more for the polyline and the
     /// distance field.
     pub fn new(
