@@ -101,6 +101,12 @@ fn clearance_matches_brute_force_polygon_distance() {
                     .fold(CLEARANCE_HORIZON, f64::min);
                 let got = checker.clearance(&grid, &field, pose);
                 assert!((got - brute).abs() < 1e-9, "{pose:?}: {got} vs {brute}");
+                let limit = rng.uniform(0.0, CLEARANCE_HORIZON);
+                let within = checker.clearance_within(&grid, &field, pose, limit);
+                assert!(
+                    (within - brute.min(limit)).abs() < 1e-9,
+                    "{pose:?} within {limit}"
+                );
                 between += usize::from(got > 0.0 && got < CLEARANCE_HORIZON);
             }
         }

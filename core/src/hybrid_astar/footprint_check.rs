@@ -152,21 +152,35 @@ impl FootprintChecker {
     /// 0 when the footprint touches an occupied cell. Leaving the grid is not an obstacle
     /// here. `field` must be computed from `grid`.
     pub fn clearance(&self, grid: &OccupancyGrid, field: &DistanceField, pose: Pose) -> f64 {
+        self.clearance_within(grid, field, pose, CLEARANCE_HORIZON)
+    }
+
+    /// [`FootprintChecker::clearance`] up to `limit` [m] instead of the horizon: the exact
+    /// distance when it is below `limit`, else `limit`. The smaller `limit`, the fewer cells
+    /// are looked at (the minimum over a path passes the best so far).
+    pub fn clearance_within(
+        &self,
+        grid: &OccupancyGrid,
+        field: &DistanceField,
+        pose: Pose,
+        limit: f64,
+    ) -> f64 {
         let res = grid.resolution();
         let c = self.centre(pose);
         let Some(cell) = grid.world_to_cell(c) else {
-            return self.clearance_exactly(grid, pose);
+            return self.clearance_exactly(grid, pose, limit);
         };
         let off = (c - grid.cell_to_world(cell)).norm();
         let d = field.distance(cell).unwrap_or(0.0);
-        if d - off - res * FRAC_1_SQRT_2 - self.outer >= CLEARANCE_HORIZON {
-            return CLEARANCE_HORIZON;
+        if d - off - res * FRAC_1_SQRT_2 - self.outer >= limit {
+            return limit;
         }
-        self.clearance_exactly(grid, pose)
+        self.clearance_exactly(grid, pose, limit)
     }
 
-    /// Polygon-to-square distance to every occupied cell near the footprint.
-    fn clearance_exactly(&self, grid: &OccupancyGrid, pose: Pose) -> f64 {
+    /// Polygon-to-square distance to every occupied cell within `limit` of the footprint's
+    /// bounding box, at most `limit`.
+    fn clearance_exactly(&self, grid: &OccupancyGrid, pose: Pose, limit: f64) -> f64 {
         let mut corners = [Vector2::zeros(); crate::footprint::MAX_VERTICES];
         let n = self.footprint.world_vertices(pose, &mut corners);
         let corners = &corners[..n];
@@ -182,7 +196,7 @@ impl FootprintChecker {
             ((v - origin) / res).floor().clamp(0.0, side as f64 - 1.0) as usize
         };
         let o = grid.origin();
-        let reach = CLEARANCE_HORIZON;
+        let reach = limit;
         let (x0, x1) = (
             to_cell(lo.x - reach, o.x, grid.width()),
             to_cell(hi.x + reach, o.x, grid.width()),
@@ -191,7 +205,7 @@ impl FootprintChecker {
             to_cell(lo.y - reach, o.y, grid.height()),
             to_cell(hi.y + reach, o.y, grid.height()),
         );
-        let mut best = CLEARANCE_HORIZON;
+        let mut best = limit;
         for y in y0..=y1 {
             for x in x0..=x1 {
                 if grid.occupied(y * grid.width() + x) {

@@ -37,9 +37,9 @@ use crate::distance_field::DistanceField;
 use crate::global_path::{ConfigError, GridPlanner, OccupancyGrid, PlanError, PlannerConfig};
 use crate::kinematics::{Kinematics, Pose};
 use crate::vehicle::VehicleProfile;
-use footprint_check::FootprintChecker;
+use footprint_check::{CLEARANCE_HORIZON, FootprintChecker};
 use nalgebra::Vector2;
-use search::HybridSearch;
+use search::{HybridSearch, Query};
 use std::fmt;
 
 /// Direction of travel along a path.
@@ -356,7 +356,7 @@ impl FootprintPlanner {
     /// `profile`.
     ///
     /// Memory: car-like, 4 bytes per cell and heading bin (the state index: 288 bytes per
-    /// cell with 72 bins, 17.3 MB for 300 × 200 cells), 44 bytes more per cell (distance
+    /// cell with 72 bins, 17.3 MB for 300 × 200 cells), 52 bytes more per cell (distance
     /// field and grid heuristic), and 80 bytes per node of `max_nodes` (16 MB for 200 000).
     /// Diff-drive: the [`GridPlanner`]'s 65 bytes per cell, 24 more for the polyline and the
     /// distance field.
@@ -434,24 +434,25 @@ impl FootprintPlanner {
             return Err(HybridError::GoalOutside);
         }
         let result = match &mut self.engine {
-            Engine::Hybrid(search) => search.plan(
-                grid,
-                &self.field,
-                &self.checker,
-                &self.config,
-                start,
-                goal,
-                out,
-            ),
+            Engine::Hybrid(search) => {
+                let query = Query {
+                    grid,
+                    field: &self.field,
+                    checker: &self.checker,
+                    config: &self.config,
+                    goal,
+                };
+                search.plan(&query, start, out)
+            }
             Engine::Grid { planner, polyline } => {
                 grid_path(planner, polyline, grid, start, goal, grid.resolution(), out)
             }
         };
         let mut summary = result.inspect_err(|_| out.clear())?;
-        summary.min_clearance = out
-            .iter()
-            .map(|p| self.checker.clearance(grid, &self.field, p.pose))
-            .fold(footprint_check::CLEARANCE_HORIZON, f64::min);
+        summary.min_clearance = out.iter().fold(CLEARANCE_HORIZON, |best, p| {
+            self.checker
+                .clearance_within(grid, &self.field, p.pose, best)
+        });
         summary.cusps = out
             .windows(2)
             .filter(|w| w[0].direction != w[1].direction)

@@ -15,13 +15,15 @@ use crate::global_path::NEIGHBOURS;
 use crate::indexed_heap::IndexedHeap;
 use core::f64::consts::{FRAC_1_SQRT_2, SQRT_2};
 
-/// Dijkstra costs [m] from the goal's cell, ∞ where unreachable. 16 bytes per cell
+/// Dijkstra costs [m] from the goal's cell, ∞ where unreachable. 24 bytes per cell
 /// plus the open list's 28.
 #[derive(Clone, Debug)]
 pub(crate) struct ObstacleHeuristic {
     width: usize,
     height: usize,
     distance: Vec<f64>,
+    /// Step-length factor of entering each cell; ∞ for closed cells.
+    factor: Vec<f64>,
     open: IndexedHeap,
 }
 
@@ -32,6 +34,7 @@ impl ObstacleHeuristic {
             width,
             height,
             distance: vec![f64::INFINITY; n],
+            factor: vec![f64::INFINITY; n],
             open: IndexedHeap::new(n),
         }
     }
@@ -47,6 +50,14 @@ impl ObstacleHeuristic {
     ) {
         let res = field.resolution();
         let closed_below = radius - (FRAC_1_SQRT_2 - 0.5) * res;
+        for (i, f) in self.factor.iter_mut().enumerate() {
+            let d = field.at(i);
+            *f = if d <= closed_below {
+                f64::INFINITY
+            } else {
+                factor(d)
+            };
+        }
         self.distance.fill(f64::INFINITY);
         self.open.clear();
         self.distance[goal] = 0.0;
@@ -60,12 +71,8 @@ impl ObstacleHeuristic {
                     continue;
                 }
                 let v = (ny * w + nx) as usize;
-                if field.at(v) <= closed_below {
-                    continue;
-                }
                 let length = if dx != 0 && dy != 0 { SQRT_2 } else { 1.0 } * res;
-                let step = length * factor(field.at(v));
-                let d = self.distance[u] + step;
+                let d = self.distance[u] + length * self.factor[v];
                 if d < self.distance[v] {
                     self.distance[v] = d;
                     self.open.push(v, d, 0.0);

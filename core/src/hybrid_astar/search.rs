@@ -81,13 +81,14 @@ pub(crate) struct HybridSearch {
     chain: Vec<u32>,
 }
 
-/// One plan's fixed inputs.
-struct Query<'a> {
-    grid: &'a OccupancyGrid,
-    field: &'a DistanceField,
-    checker: &'a FootprintChecker,
-    config: &'a HybridConfig,
-    goal: Goal,
+/// One plan's fixed inputs: the grid, its distance field, the footprint, the settings and
+/// the goal.
+pub(crate) struct Query<'a> {
+    pub(crate) grid: &'a OccupancyGrid,
+    pub(crate) field: &'a DistanceField,
+    pub(crate) checker: &'a FootprintChecker,
+    pub(crate) config: &'a HybridConfig,
+    pub(crate) goal: Goal,
 }
 
 impl Query<'_> {
@@ -157,48 +158,28 @@ impl HybridSearch {
         })
     }
 
-    /// Plans on a grid whose distance field is `field` (start and goal inside the grid);
-    /// writes the path into `out` (cleared by the caller). Fills every summary field but
-    /// the clearance, the cusps and the point count.
-    #[allow(clippy::too_many_arguments)]
+    /// Plans query `q` (start and goal inside the grid) from `start`; writes the path into
+    /// `out` (cleared by the caller). Fills every summary field but the clearance, the
+    /// cusps and the point count.
     pub(crate) fn plan(
         &mut self,
-        grid: &OccupancyGrid,
-        field: &DistanceField,
-        checker: &FootprintChecker,
-        config: &HybridConfig,
+        q: &Query,
         start: Pose,
-        goal: Goal,
         out: &mut Vec<PathPoint>,
     ) -> Result<PathSummary, HybridError> {
-        let q = Query {
-            grid,
-            field,
-            checker,
-            config,
-            goal,
-        };
         if q.collides(start) {
             return Err(HybridError::StartInCollision);
         }
-        self.check_goal(&q)?;
+        self.check_goal(q)?;
         self.reset();
         let goal_cell = self
-            .cell_index(goal.position)
+            .cell_index(q.goal.position)
             .ok_or(HybridError::GoalOutside)?;
-        let factor = |d: f64| {
-            obstacle_factor(
-                config,
-                d - 0.5 * grid.resolution() - checker.inscribed_radius(),
-            )
-        };
-        self.heuristic.compute(
-            field,
-            goal_cell,
-            checker.inscribed_radius_at_origin(),
-            factor,
-        );
-        let found = self.search(&q, start)?;
+        let inner = q.checker.inscribed_radius();
+        let factor = |d: f64| obstacle_factor(q.config, d - 0.5 * self.resolution - inner);
+        let radius = q.checker.inscribed_radius_at_origin();
+        self.heuristic.compute(q.field, goal_cell, radius, factor);
+        let found = self.search(q, start)?;
         self.write(found, out)
     }
 
@@ -277,7 +258,15 @@ impl HybridSearch {
         if h.is_infinite() {
             return Err(HybridError::NoWayThrough { expanded: 0 });
         }
-        self.add(q, state, start, 0.0, NONE, START, h)
+        let node = Node {
+            pose: start,
+            g: 0.0,
+            parent: NONE,
+            state,
+            motion: START,
+            closed: false,
+        };
+        self.add(q, node, h)
             .map_err(|nodes| HybridError::BudgetExhausted { nodes, expanded: 0 })?;
         let (mut expanded, mut until_shot) = (0, 0usize);
         while let Some(u) = self.open.pop() {
@@ -315,6 +304,9 @@ impl HybridSearch {
     /// heading).
     fn shoot(&self, q: &Query, pose: Pose) -> Option<ReedsSheppPath> {
         let d = q.goal.position - Vector2::new(pose.x, pose.y);
+        if d.norm() > q.config.analytic_max_length {
+            return None; // a Reeds–Shepp path is never shorter than the straight line
+        }
         let bearing = if d.norm() > 0.0 {
             d.y.atan2(d.x)
         } else {
@@ -362,7 +354,15 @@ impl HybridSearch {
                 NONE => {
                     let h = self.h(q, end);
                     if h.is_finite() {
-                        self.add(q, state, end, g, u as u32, m as u8, h)?;
+                        let child = Node {
+                            pose: end,
+                            g,
+                            parent: u as u32,
+                            state,
+                            motion: m as u8,
+                            closed: false,
+                        };
+                        self.add(q, child, h)?;
                     }
                 }
                 id => {
@@ -385,32 +385,16 @@ impl HybridSearch {
         Ok(())
     }
 
-    /// Creates a node and opens it; Err(nodes) when the budget is full.
-    #[allow(clippy::too_many_arguments)]
-    fn add(
-        &mut self,
-        q: &Query,
-        state: u32,
-        pose: Pose,
-        g: f64,
-        parent: u32,
-        motion: u8,
-        h: f64,
-    ) -> Result<(), usize> {
+    /// Stores `node` (not yet closed) and opens it with heuristic `h`; Err(nodes) when the
+    /// budget is full.
+    fn add(&mut self, q: &Query, node: Node, h: f64) -> Result<(), usize> {
         if self.nodes.len() >= q.config.max_nodes {
             return Err(self.nodes.len());
         }
         let id = self.nodes.len();
-        self.nodes.push(Node {
-            pose,
-            g,
-            parent,
-            state,
-            motion,
-            closed: false,
-        });
-        self.state_node[state as usize] = id as u32;
-        self.open.push(id, g + h, g);
+        self.state_node[node.state as usize] = id as u32;
+        self.open.push(id, node.g + h, node.g);
+        self.nodes.push(node);
         Ok(())
     }
 
