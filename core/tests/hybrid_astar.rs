@@ -18,7 +18,7 @@ use core::f64::consts::{FRAC_PI_2, PI};
 use counting_alloc::counted;
 use maps::{Rect, small_diff};
 use nalgebra::Vector2;
-use serp_core::global_path::OccupancyGrid;
+use serp_core::global_path::{Cell, OccupancyGrid};
 use serp_core::hybrid_astar::{
     Direction, FootprintPlanner, Goal, HybridConfig, HybridError, PathPoint, PathSummary, segments,
 };
@@ -154,9 +154,21 @@ fn hunter_turns_the_l_corridor_and_passes_the_door() {
 /// a centred gate `gate` metres wide.
 fn gated_corridor(gate: f64) -> OccupancyGrid {
     let free = [Rect(1.0, 1.0, 17.0, 3.8)];
-    let (lo, hi) = (2.4 - 0.5 * gate, 2.4 + 0.5 * gate);
+    // The gate's edges on cell boundaries, so that it is exactly `gate` wide.
+    let lo = ((2.4 - 0.5 * gate) / RES).round() * RES;
+    let hi = lo + gate;
     let walls = [Rect(8.0, 1.0, 8.2, lo), Rect(8.0, hi, 8.2, 3.8)];
-    map(18.0, 5.0, &free, &walls)
+    let grid = map(18.0, 5.0, &free, &walls);
+    let column = (8.1 / RES) as usize;
+    let open = (0..grid.height())
+        .filter(|&y| !grid.is_occupied(Cell { x: column, y }))
+        .count();
+    assert_eq!(
+        open,
+        (gate / RES).round() as usize,
+        "the gate is {open} cells wide"
+    );
+    grid
 }
 
 #[test]
@@ -174,9 +186,8 @@ fn hunter_is_refused_a_seventy_centimetre_gate() {
     let grid = gated_corridor(0.7);
     let start = Pose::new(3.0, 2.4, 0.0);
     let goal = to(14.0, 2.4, Some(0.0));
-    let mut config = HybridConfig::for_profile(&hunter());
-    config.max_nodes = 1_000_000;
-    let (result, path) = plan_with(&grid, &hunter(), config, start, goal);
+    // Every (cell, heading) state before the gate is searched within the default budget.
+    let (result, path) = plan(&grid, &hunter(), start, goal);
     match result {
         Err(HybridError::NoWayThrough { expanded }) => assert!(expanded > 1000),
         other => panic!("expected no way through, got {other:?}"),
