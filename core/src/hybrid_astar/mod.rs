@@ -244,7 +244,8 @@ pub enum HybridError {
     },
     /// Every reachable state was searched and none reaches the goal.
     NoWayThrough {
-        /// Nodes expanded before the open list ran out.
+        /// Nodes expanded before the open list ran out (0 when the grid heuristic proves it
+        /// at once, and for diff-drive, whose grid search does not report it).
         expanded: usize,
     },
     /// The node budget ran out before the goal was reached.
