@@ -11,6 +11,7 @@
 //! [`run`] computes everything (no I/O but the progress bars on stderr); [`report`] writes
 //! the markdown, the JSON and the PNG.
 
+pub mod barn;
 pub mod grid;
 pub mod heatmap;
 pub mod parallel;
