@@ -15,12 +15,15 @@
 //! holds while an ASE epoch is computed, then retries with the new parameters (see
 //! [`crate::recovery`]).
 //!
-//! Every goal's end — reached, ASE exhausted, or dropped — and every kill is told to the
-//! GCOT task board ([`crate::global_plan::TaskBoard`]), which drives a task's next goal.
+//! Every goal's end — reached, refused (by the navigator, or not localised when taken),
+//! abandoned (ASE), stopped for lack of perception, cancelled — goes to the goal's record
+//! ([`crate::nav_outcome`]) and to the GCOT task board ([`crate::global_plan::TaskBoard`]),
+//! which drives a task's next goal; so does every kill.
 
 use crate::config::{ControlConfig, PerceptionConfig};
 use crate::events::Severity;
 use crate::global_plan::GoalEnd;
+use crate::nav_outcome::{NavState, Outcome, Reason};
 use crate::recovery::{AseParts, Recovery, Verdict};
 use crate::state::{ActiveGoal, HoldReason, Mode, NavKind, NavRequest, Shared, Status};
 use nalgebra::Vector2;
@@ -106,6 +109,8 @@ pub struct ControlLoop<B: Base> {
     last_control: Control,
     params_version: u64,
     fix: Option<Fix>,
+    /// When the last perception datagram (with a pose or without) arrived.
+    heard: Option<Instant>,
     was_armed: bool,
     stale: bool,
     status: Status,
@@ -148,6 +153,7 @@ impl<B: Base> ControlLoop<B> {
             feedback,
             last_control: Control::default(),
             fix: None,
+            heard: None,
             stale: false,
             status: Status::default(),
             timing: Timing::new(),
@@ -250,18 +256,18 @@ impl<B: Base> ControlLoop<B> {
         let request = *self.nav.borrow_and_update();
         match request.kind {
             NavKind::None => {}
-            NavKind::Goal(goal) if self.shared.safety.arming().is_armed() => {
-                self.set_goal(Some((request.seq, goal)));
+            NavKind::Goal(_) if !self.shared.safety.arming().is_armed() => {
+                self.refuse(request.seq, Reason::NotArmed);
             }
-            NavKind::Goal(_) => {
-                self.shared.task.goal_ended(request.seq, GoalEnd::Dropped);
-                self.shared.events.emit(
-                    Severity::Warning,
-                    format_args!("goal dropped: disarmed before it began"),
-                );
+            NavKind::Goal(_) if self.fix.is_none() || self.stale => {
+                self.refuse(request.seq, Reason::NotLocalised);
+            }
+            NavKind::Goal(goal) => {
+                self.set_goal(Some((request.seq, goal)));
+                self.shared.goals.advance(request.seq, NavState::Planning);
             }
             NavKind::Hold(reason) => {
-                self.drop_goal();
+                self.end_goal(Outcome::cancelled(Reason::Hold(reason)), None);
                 let why = match reason {
                     HoldReason::Operator => "operator",
                     HoldReason::GcsLost => "GCS heartbeat lost",
@@ -284,14 +290,19 @@ impl<B: Base> ControlLoop<B> {
         }
     }
 
-    fn drop_goal(&mut self) {
-        self.end_goal(GoalEnd::Dropped);
+    /// Refuses goal request `seq` before it began, because of `why`.
+    fn refuse(&mut self, seq: u64, why: Reason) {
+        let outcome = Outcome::refused(why);
+        self.shared.goals.finish(seq, outcome);
+        self.shared.task.goal_ended(seq, GoalEnd::of(outcome, None));
     }
 
-    /// Gives the goal up, telling the task board how it ended.
-    fn end_goal(&mut self, end: GoalEnd) {
+    /// Ends the goal with `outcome` (the robot at `at`, if known), telling its record and
+    /// the task board.
+    fn end_goal(&mut self, outcome: Outcome, at: Option<Pose>) {
         if let Some((seq, _)) = self.goal {
-            self.shared.task.goal_ended(seq, end);
+            self.shared.goals.finish(seq, outcome);
+            self.shared.task.goal_ended(seq, GoalEnd::of(outcome, at));
         }
         self.set_goal(None);
     }
@@ -301,7 +312,7 @@ impl<B: Base> ControlLoop<B> {
         let armed = self.shared.safety.arming().is_armed();
         if self.was_armed && !armed {
             self.shared.task.disarmed();
-            self.drop_goal();
+            self.end_goal(Outcome::cancelled(Reason::Disarmed), None);
         }
         self.was_armed = armed;
     }
@@ -309,6 +320,7 @@ impl<B: Base> ControlLoop<B> {
     /// Copies a new perception frame into the loop's buffers (world frame).
     fn read_perception(&mut self) {
         let snapshot = self.shared.feed.lock();
+        self.heard = snapshot.received;
         let (Some(at), Some(pose)) = (snapshot.received, snapshot.perception.pose) else {
             return;
         };
@@ -326,12 +338,25 @@ impl<B: Base> ControlLoop<B> {
             }));
     }
 
+    /// Takes a path the navigator delivered for the goal; a first path means driving, a
+    /// delivery without one that gives the goal up ends it.
     fn take_path(&mut self) {
-        let mut slot = self.shared.path.lock();
-        let current = self.goal.map(|(seq, _)| seq);
-        if slot.version != self.path_version && current == Some(slot.seq) {
+        let Some((seq, _)) = self.goal else {
+            return;
+        };
+        let end = {
+            let mut slot = self.shared.path.lock();
+            if slot.version == self.path_version || slot.seq != seq {
+                return;
+            }
             self.path_version = slot.version;
             std::mem::swap(&mut self.tracker, &mut slot.path);
+            slot.end
+        };
+        if let Some(outcome) = end {
+            self.end_goal(outcome, None);
+        } else if self.tracker.is_some() {
+            self.shared.goals.advance(seq, NavState::Driving);
         }
     }
 
@@ -359,11 +384,7 @@ impl<B: Base> ControlLoop<B> {
         let to_goal = (pose.x - goal.x).hypot(pose.y - goal.y);
         if to_goal <= self.config.goal_tolerance {
             self.recovery.arrived(&self.shared);
-            self.shared.events.emit(
-                Severity::Info,
-                format_args!("goal reached {:.2} {:.2}", goal.x, goal.y),
-            );
-            self.end_goal(GoalEnd::Reached);
+            self.end_goal(Outcome::REACHED, Some(pose));
             return stop;
         }
         match self.recovery.poll(&self.shared) {
@@ -420,13 +441,13 @@ impl<B: Base> ControlLoop<B> {
         }
     }
 
-    /// Ends the goal as recovery's `verdict` says (exhausted at `pose`, or dropped).
+    /// Abandons the goal as recovery's `verdict` says (exhausted at `pose`, or stopped).
     fn give_up(&mut self, verdict: Verdict, pose: Pose) {
-        let end = match verdict {
-            Verdict::Exhausted => GoalEnd::Exhausted { at: pose },
-            _ => GoalEnd::Dropped,
+        let why = match verdict {
+            Verdict::Exhausted => Reason::AseExhausted,
+            _ => Reason::AseStopped,
         };
-        self.end_goal(end);
+        self.end_goal(Outcome::abandoned(why), Some(pose));
     }
 
     /// Smallest signed distance from the footprint at `pose` to the perceived points [m].
@@ -465,15 +486,23 @@ impl<B: Base> ControlLoop<B> {
         }
     }
 
-    /// Whether perception is stale; going stale drops the goal (reported once).
+    /// Whether perception is stale; going stale stops the goal (reported once): no pose if
+    /// datagrams still come, but without one, else no perception.
     fn check_stale(&mut self, now: Instant) -> bool {
-        let age = self.fix.map_or(f64::INFINITY, |f| {
-            now.saturating_duration_since(f.at).as_secs_f64()
-        });
+        let age_of = |at: Instant| now.saturating_duration_since(at).as_secs_f64();
+        let age = self.fix.map_or(f64::INFINITY, |f| age_of(f.at));
         self.status.perception_age = age;
         let stale = age > self.perception.stale_after;
         if stale && !self.stale && self.goal.is_some() {
-            self.drop_goal();
+            let heard = self
+                .heard
+                .is_some_and(|at| age_of(at) <= self.perception.stale_after);
+            let why = if heard {
+                Reason::PerceptionWithoutPose
+            } else {
+                Reason::PerceptionSilent
+            };
+            self.end_goal(Outcome::perception(why), None);
             self.shared.events.emit(
                 Severity::Critical,
                 format_args!("perception lost ({age:.1} s): stopped"),
@@ -486,7 +515,7 @@ impl<B: Base> ControlLoop<B> {
     fn publish(&mut self, pose: Option<Pose>, feedback: &Feedback, control: Control) {
         let s = &mut self.status;
         s.ticks += 1;
-        s.localised = pose.is_some();
+        s.localised = pose.is_some() && !self.stale;
         s.pose = pose.unwrap_or_default();
         s.speed = feedback.speed;
         s.yaw_rate = feedback.yaw_rate;

@@ -6,12 +6,22 @@
 //!
 //! | request | reply |
 //! |---|---|
-//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "kill_latency_us":{…}, "operator_link":{…}, "ase":{last episode}, "task":{…}, "params_state":{…}, "events":[…], "perception":{…}}` |
+//! | `{"cmd":"status"}` | `{"robot_id", "arming", "base", "status":{…}, "nav":{…}, "kill_latency_us":{…}, "operator_link":{…}, "ase":{last episode}, "task":{…}, "params_state":{…}, "events":[…], "perception":{…}}` |
 //! | `{"cmd":"params"}` | `{"robot_id", "config_hash", "params":{key: value, …}, "ase_history":[episodes]}` |
 //! | `{"cmd":"set_params","values":[["MPC_ETA", 1.5], …]}` | `{"ok":true}` — all or nothing |
 //! | `{"cmd":"save_params"}` | `{"ok":true,"file":"…","version":N}` — the live parameters written to `[params] state_file` ([`crate::param_state`]) |
-//! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true}` |
+//! | `{"cmd":"goal","x":…,"y":…,"yaw":…}` | `{"ok":true,"id":n}` — refused unless armed and localised |
+//! | `{"cmd":"nav","id":n}` (`id` optional: the newest goal) | `{"nav":{…} or null, "task":{…}}` — goal `n`'s outcome and the task |
 //! | `{"cmd":"task","instruction":"…"}` | `{"ok":true,"session":"…"}` — GCOT plans it ([`crate::global_plan`]) |
+//!
+//! `status`'s `nav` (and `nav`'s) is the newest goal's outcome record ([`crate::nav_outcome`]),
+//! `null` before the first goal: `{"state", "reason", "goal":{"x","y","yaw"}, "since_s", "id"}`
+//! with `state` one of `pending`, `planning`, `driving` (in progress), `reached`, `refused`,
+//! `abandoned`, `no_perception`, `no_pose`, `cancelled`; `reason` says why it did not end
+//! reached (`"off the map"`, `"in an obstacle or too near one"`, `"no way through"`,
+//! `"superseded by a newer goal"`, `"ASE exhausted"`, `"operator hold"`, …), else `null`;
+//! `since_s` is the time in this state [s]; `id` the goal's number, as `goal` answered it.
+//! The last 16 goals are kept; `nav` for an older one is an error.
 //!
 //! `status`'s `perception` counts the perception feed's datagrams: `received`, and the
 //! dropped ones — `foreign` (not from `perception.source`), `malformed`, `out_of_sequence`
@@ -108,6 +118,12 @@ pub enum Request {
         /// Final heading [rad], if wanted.
         #[serde(default)]
         yaw: Option<f64>,
+    },
+    /// A goal's outcome record (the newest goal's without `id`) and the task's report.
+    Nav {
+        /// The goal's number, as the `goal` reply gave it.
+        #[serde(default)]
+        id: Option<u64>,
     },
     /// Starts a task: GCOT plans `instruction` from the robot's pose and the robot drives
     /// the plan (needs `[gcot]` and an armed robot).
@@ -263,6 +279,7 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
             "arming": format!("{:?}", shared.safety.arming()),
             "base": health.to_string(),
             "status": shared.status(),
+            "nav": shared.goals.latest(),
             "params_version": shared.params.version(),
             "kill_latency_us": shared.kill_latency.summary(),
             "operator_link": shared.link.summary(),
@@ -288,6 +305,7 @@ pub fn answer(request: &Request, shared: &Shared, health: Health) -> Value {
                 yaw: *yaw,
             },
         ),
+        Request::Nav { id } => nav(shared, *id),
         Request::Task { instruction } => match global_plan::start_task(shared, instruction) {
             Ok(session) => json!({"ok": true, "session": session}),
             Err(why) => json!({"error": why}),
@@ -342,8 +360,32 @@ fn goal(shared: &Shared, goal: Goal) -> Value {
     if !shared.safety.arming().is_armed() {
         return json!({"error": "not armed: arm over MAVLink first"});
     }
-    shared.request(NavKind::Goal(goal));
-    json!({"ok": true})
+    if !shared.status().localised {
+        return json!({"error": NOT_LOCALISED});
+    }
+    let id = shared.request(NavKind::Goal(goal));
+    json!({"ok": true, "id": id})
+}
+
+/// Why a goal is refused before perception gave a fresh pose.
+const NOT_LOCALISED: &str =
+    "not localised: no fresh pose from perception (is the perception feed running?)";
+
+/// Goal `id`'s record (the newest without `id`) and the task's report.
+fn nav(shared: &Shared, id: Option<u64>) -> Value {
+    let record = match id {
+        None => shared.goals.latest(),
+        Some(id) => match shared.goals.report(id) {
+            Some(record) => Some(record),
+            None => {
+                return json!({"error": format!(
+                    "goal #{id} is unknown or no longer kept (the last {} are)",
+                    crate::nav_outcome::KEPT
+                )});
+            }
+        },
+    };
+    json!({"nav": record, "task": shared.task.report()})
 }
 
 /// Why a client request failed.
@@ -523,6 +565,47 @@ mod tests {
             json!([{"severity": "warning", "text": long.as_str()}])
         );
         assert!(long.len() > crate::events::STATUSTEXT_LEN);
+    }
+
+    #[test]
+    fn a_goal_needs_a_fresh_pose_and_gets_an_id_whose_outcome_nav_answers() {
+        let (events, _rx) = Events::new(16);
+        let shared = Shared::new("r".into(), 0, PlannerParams::default(), true, events);
+        let goal = Request::Goal {
+            x: 1.0,
+            y: 2.0,
+            yaw: None,
+        };
+        let reply = answer(&goal, &shared, Health::Ready);
+        assert!(
+            reply["error"]
+                .as_str()
+                .unwrap()
+                .starts_with("not localised"),
+            "{reply}"
+        );
+        assert!(answer(&Request::Status, &shared, Health::Ready)["nav"].is_null());
+        crate::state::lock(&shared.status).localised = true;
+        assert_eq!(
+            answer(&goal, &shared, Health::Ready),
+            json!({"ok": true, "id": 1})
+        );
+        let nav = answer(&Request::Nav { id: Some(1) }, &shared, Health::Ready);
+        assert_eq!(nav["nav"]["state"], "pending", "{nav}");
+        assert_eq!(nav["nav"]["goal"], json!({"x": 1.0, "y": 2.0, "yaw": null}));
+        assert_eq!(nav["task"]["state"], "idle", "{nav}");
+        let status = answer(&Request::Status, &shared, Health::Ready);
+        assert_eq!(status["nav"]["id"], 1, "{status}");
+        let unknown = answer(&Request::Nav { id: Some(9) }, &shared, Health::Ready);
+        assert!(
+            unknown["error"]
+                .as_str()
+                .unwrap()
+                .contains("goal #9 is unknown"),
+            "{unknown}"
+        );
+        let wire: Request = serde_json::from_str(r#"{"cmd":"nav"}"#).unwrap();
+        assert_eq!(wire, Request::Nav { id: None });
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! `serpd run`: reads the parameter state file (`[params]`), starts the base, then the tasks —
-//! perception receiver, control loop, navigator, base watcher, operator link, with `[gcot]`
+//! perception receiver and its silence watch, control loop, navigator, base watcher, operator
+//! link, with `[gcot]`
 //! the global planner, with `[params] persist` the parameter persister — and runs until
 //! SIGINT/SIGTERM or until a task that safety depends on ends. On the way out the base gets a
 //! stop frame, then unsaved parameter changes are saved (with `persist`).
@@ -20,6 +21,7 @@ use crate::operator::{self, Identity, Link, LinkConfig, Signing};
 use crate::param_memory::ParamMemory;
 use crate::param_state::{self, ParamState};
 use crate::perception_feed::{self, Gate};
+use crate::perception_watch;
 use crate::recovery::{AseParts, BoxedAdvisor};
 use crate::safety::StopReason;
 use crate::state::Shared;
@@ -119,10 +121,8 @@ impl Daemon {
             .perception
             .source
             .ok_or_else(|| RunError::Setup("perception.source is not set".into()))?;
-        let gate = Gate::new(
-            source,
-            Duration::from_secs_f64(config.perception.stale_after),
-        );
+        let stale_after = Duration::from_secs_f64(config.perception.stale_after);
+        let gate = Gate::new(source, stale_after);
         let base = Arc::new(start_base(&config).await?);
         info!(robot = %config.robot_id, "base ready");
         let (events, events_rx) = Events::new(256);
@@ -181,6 +181,11 @@ impl Daemon {
         tasks.spawn_blocking(move || on_own_thread("control loop", control.run(halt)));
         tasks.spawn_blocking(move || on_own_thread("navigator", navigator.run(stopped)));
         tasks.spawn(perception(feed, shared.clone(), gate));
+        let s = shared.clone();
+        tasks.spawn(async move {
+            perception_watch::run(s, stale_after).await;
+            "perception watch"
+        });
         if let Some(client) = gcot {
             let s = shared.clone();
             tasks.spawn(async move {

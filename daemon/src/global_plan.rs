@@ -32,8 +32,9 @@
 //! [`TaskReport`].
 
 use crate::events::{Events, Severity};
+use crate::nav_outcome::{NavState, Outcome, Reason};
 use crate::state::{Goal, HoldReason, NavKind, Shared, lock};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serp_core::kinematics::Pose;
 use serp_gcot_api::client::{ClientError, GcotClient};
 use serp_gcot_api::{Feedback, Method, PlanRequest, PlanResponse, PlanStep};
@@ -61,9 +62,24 @@ pub enum GoalEnd {
         /// Where the robot gave up [m, m, rad].
         at: Pose,
     },
+    /// Refused (off the map, in an obstacle, no way through, not localised): the task
+    /// fails.
+    Refused(Reason),
     /// Given up for another reason: a kill, lost perception, an ASE error, an operator hold,
-    /// or disarmed before it began.
-    Dropped,
+    /// or disarmed before it began; the task is cancelled.
+    Dropped(Reason),
+}
+
+impl GoalEnd {
+    /// How a goal that ended with `outcome`, the robot at `at` if known, ends for a task.
+    pub fn of(outcome: Outcome, at: Option<Pose>) -> GoalEnd {
+        match (outcome.reason(), at) {
+            (None, _) => GoalEnd::Reached,
+            (Some(Reason::AseExhausted), Some(at)) => GoalEnd::Exhausted { at },
+            (Some(why), _) if outcome.state() == NavState::Refused => GoalEnd::Refused(why),
+            (Some(why), _) => GoalEnd::Dropped(why),
+        }
+    }
 }
 
 /// What the runner is told.
@@ -82,7 +98,7 @@ enum Input {
 }
 
 /// Where a task stands.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TaskState {
     /// No task yet.
@@ -194,7 +210,7 @@ pub fn start_task(shared: &Shared, instruction: &str) -> Result<String, String> 
     }
     let status = shared.status();
     if !status.localised {
-        return Err("not localised: no pose to plan from".into());
+        return Err("not localised: no fresh pose from perception to plan from".into());
     }
     let n = board.started.fetch_add(1, Ordering::SeqCst) + 1;
     let unix_s = SystemTime::now()
@@ -404,8 +420,15 @@ impl Planner {
                 );
                 step
             }
-            GoalEnd::Dropped => {
-                self.cancel("its goal was dropped");
+            GoalEnd::Refused(why) => {
+                let at = self
+                    .report
+                    .goal
+                    .map_or(String::new(), |g| format!(" ({:.2}, {:.2})", g.x, g.y));
+                self.fail(format!("goal{at} refused: {}", why.text()), why.text())
+            }
+            GoalEnd::Dropped(why) => {
+                self.cancel(why.text());
                 Step::Idle
             }
         }
@@ -634,17 +657,8 @@ impl Runner {
     /// Queues `kind` (with `only_if_unchanged`: unless another request came in since the
     /// runner last looked) and returns its number.
     fn request(&mut self, kind: NavKind, only_if_unchanged: bool) -> Option<u64> {
-        let seen = self.seen;
-        let mut issued = None;
-        self.shared.nav.send_if_modified(|r| {
-            if only_if_unchanged && r.seq != seen {
-                return false;
-            }
-            r.seq += 1;
-            r.kind = kind;
-            issued = Some(r.seq);
-            true
-        });
+        let seen = only_if_unchanged.then_some(self.seen);
+        let issued = self.shared.request_unless_changed(kind, seen);
         if let Some(seq) = issued {
             (self.own, self.seen) = (Some(seq), seq);
         }
@@ -856,6 +870,54 @@ mod tests {
     }
 
     #[test]
+    fn a_refused_goal_fails_the_task_with_the_reason_and_outcomes_map_to_goal_ends() {
+        let (mut p, mut rx, _) = driving(vec![step("a", [3.0, 0.0], &[])]);
+        p.issued(4);
+        assert_eq!(p.goal_ended(4, GoalEnd::Refused(Reason::NoWay)), Step::Idle);
+        assert_eq!(p.report().state, TaskState::Failed);
+        assert_eq!(
+            p.report().last_error.as_deref(),
+            Some("goal (3.00, 0.00) refused: no way through")
+        );
+        assert_eq!(
+            texts(&mut rx).last().map(String::as_str),
+            Some("task failed: no way through: holding")
+        );
+        let at = Pose::new(1.0, 2.0, 0.0);
+        let cases = [
+            (Outcome::REACHED, Some(at), GoalEnd::Reached),
+            (
+                Outcome::abandoned(Reason::AseExhausted),
+                Some(at),
+                GoalEnd::Exhausted { at },
+            ),
+            (
+                Outcome::abandoned(Reason::AseExhausted),
+                None,
+                GoalEnd::Dropped(Reason::AseExhausted),
+            ),
+            (
+                Outcome::refused(Reason::OffMap),
+                None,
+                GoalEnd::Refused(Reason::OffMap),
+            ),
+            (
+                Outcome::perception(Reason::PerceptionSilent),
+                Some(at),
+                GoalEnd::Dropped(Reason::PerceptionSilent),
+            ),
+            (
+                Outcome::cancelled(Reason::Disarmed),
+                None,
+                GoalEnd::Dropped(Reason::Disarmed),
+            ),
+        ];
+        for (outcome, at, end) in cases {
+            assert_eq!(GoalEnd::of(outcome, at), end, "{outcome:?}");
+        }
+    }
+
+    #[test]
     fn the_queue_drives_each_steps_passages_then_its_target() {
         let steps = [
             step("a", [3.0, 0.0], &[[1.0, 0.0], [2.0, 0.0]]),
@@ -1027,7 +1089,10 @@ mod tests {
         assert_eq!(p.goal_ended(5, GoalEnd::Reached), Step::Idle);
         let (mut p, _rx, _) = driving(vec![step("a", [1.0, 1.0], &[])]);
         p.issued(2);
-        assert_eq!(p.goal_ended(2, GoalEnd::Dropped), Step::Idle);
+        assert_eq!(
+            p.goal_ended(2, GoalEnd::Dropped(Reason::Disarmed)),
+            Step::Idle
+        );
         assert_eq!(p.report().state, TaskState::Cancelled);
         assert!(!p.active());
     }

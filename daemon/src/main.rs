@@ -5,8 +5,9 @@
 //! serpd check [--config PATH]      validate and print the effective configuration, and
 //!                                  the values a start takes from [params] state_file
 //! serpd status [--config PATH]     the running daemon's status (JSON)
-//! serpd goal X Y [YAW] [--config PATH]
-//! serpd task "INSTRUCTION" [--config PATH]   plan it with the GCOT service ([gcot]), drive it
+//! serpd goal X Y [YAW] [--wait [--timeout S]] [--config PATH]
+//! serpd task "INSTRUCTION" [--wait [--timeout S]] [--config PATH]
+//!                                  plan it with the GCOT service ([gcot]), drive it
 //! serpd params dump [--format parm|json] [--out FILE] [--config PATH]
 //! serpd params load FILE [--no-check] [--config PATH]
 //! serpd params save [--config PATH]   the live parameters to [params] state_file
@@ -16,7 +17,11 @@
 //!
 //! `status`, `goal`, `task` and `params` talk to the running daemon over its control socket (the
 //! config's `control_socket`); `params dump` falls back to the config's values when no
-//! daemon runs, and says so on stderr.
+//! daemon runs, and says so on stderr. `goal` and `task` return once the daemon took the
+//! request; with `--wait` they wait for the outcome (at most `--timeout`, 300 s by default),
+//! print its record (JSON) on stdout and what happened on stderr, and exit with the outcome's
+//! code ([`serpd::nav_wait`]): 0 reached, 3 refused, 4 abandoned, 5 no perception, 6
+//! cancelled, 7 timed out, 1 if the daemon went away.
 //!
 //! ```text
 //! serpd demo  [--scenario PATH] [--gcs URL] [--goal X Y | --no-goal] [--report PATH]
@@ -50,6 +55,7 @@ use serpd::demo;
 use serpd::dump::{self, DumpInfo, EndCheck};
 use serpd::keys_cli::{self, KeysCommand};
 use serpd::memory_cli::{self, MemoryCommand};
+use serpd::nav_wait;
 use serpd::param_state;
 use std::path::Path;
 use std::path::PathBuf;
@@ -100,6 +106,8 @@ enum Command {
         /// Final heading [rad].
         #[arg(allow_hyphen_values = true)]
         yaw: Option<f64>,
+        #[command(flatten)]
+        wait: WaitArgs,
         /// Configuration file (for the control socket's path).
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
@@ -109,6 +117,8 @@ enum Command {
     Task {
         /// The instruction, e.g. "wash your hands, then go to bed".
         instruction: String,
+        #[command(flatten)]
+        wait: WaitArgs,
         /// Configuration file (for the control socket's path).
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
@@ -168,6 +178,18 @@ enum ParamsAction {
     },
 }
 
+/// `--wait` and its time limit.
+#[derive(clap::Args, Debug)]
+struct WaitArgs {
+    /// Wait for the outcome; the exit code tells it (0 reached, 3 refused, 4 abandoned, 5 no
+    /// perception, 6 cancelled, 7 timed out, 1 the daemon went away).
+    #[arg(long)]
+    wait: bool,
+    /// With --wait: give up waiting after this long [s] (the goal goes on).
+    #[arg(long, requires = "wait", default_value_t = nav_wait::DEFAULT_TIMEOUT_S)]
+    timeout: f64,
+}
+
 /// Field dump format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum DumpFormat {
@@ -188,14 +210,33 @@ fn main() -> ExitCode {
             );
             Ok(())
         }),
-        Command::Goal { x, y, yaw, config } => client(&config, |path| async move {
-            control_socket::request(&path, &Request::Goal { x, y, yaw }).await?;
-            eprintln!("serpd: goal ({x}, {y}) sent");
+        Command::Goal {
+            x,
+            y,
+            yaw,
+            wait,
+            config,
+        } if wait.wait => waiting(&config, wait.timeout, |path, limit| async move {
+            nav_wait::goal(&path, &Request::Goal { x, y, yaw }, limit).await
+        }),
+        Command::Goal {
+            x, y, yaw, config, ..
+        } => client(&config, |path| async move {
+            let reply = control_socket::request(&path, &Request::Goal { x, y, yaw }).await?;
+            eprintln!("serpd: goal #{} ({x}, {y}) sent", reply["id"]);
             Ok(())
         }),
         Command::Task {
             instruction,
+            wait,
             config,
+        } if wait.wait => waiting(&config, wait.timeout, |path, limit| async move {
+            nav_wait::task(&path, instruction, limit).await
+        }),
+        Command::Task {
+            instruction,
+            config,
+            ..
         } => client(&config, |path| async move {
             let reply = control_socket::request(&path, &Request::Task { instruction }).await?;
             println!("{reply}");
@@ -234,6 +275,36 @@ where
         Err(code) => return code,
     };
     block_on(false, f(config.control_socket.clone()), |_| 1)
+}
+
+/// Runs the wait `f` makes for the control socket of the config at `config` and a time limit
+/// of `timeout_s`; prints its record on stdout and its message on stderr; its exit code.
+fn waiting<F, Fut>(config: &Path, timeout_s: f64, f: F) -> ExitCode
+where
+    F: FnOnce(PathBuf, std::time::Duration) -> Fut,
+    Fut: std::future::Future<Output = nav_wait::Ending>,
+{
+    let config = match load(config) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    let limit = match nav_wait::limit(timeout_s) {
+        Ok(limit) => limit,
+        Err(e) => {
+            eprintln!("serpd: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let runtime = match runtime(false) {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    let ending = runtime.block_on(f(config.control_socket.clone(), limit));
+    if !ending.record.is_null() {
+        println!("{}", ending.record);
+    }
+    eprintln!("serpd: {}", ending.message);
+    ExitCode::from(ending.code)
 }
 
 /// A runtime: two workers (as many as the robot's computer has cores to spare) if `multi`,

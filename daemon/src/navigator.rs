@@ -5,12 +5,18 @@
 //!
 //! It runs beside the control loop, not in it: planning takes milliseconds and allocates the
 //! path tracker, which the loop then takes over by swapping ([`crate::state::PathMailbox`]).
+//!
+//! A goal whose first plan fails is refused at once, with the reason
+//! ([`crate::nav_outcome::plan_reason`]: off the map, in an obstacle, no way through, …); one
+//! that had a path is abandoned after [`ABANDON_AFTER`] failed replans in a row (the world
+//! closed the way). Either way the delivery tells the control loop, which ends the goal.
 
 use crate::config::MapConfig;
 use crate::events::Severity;
+use crate::nav_outcome::{Outcome, Reason, plan_reason};
 use crate::state::{ActiveGoal, Shared};
 use nalgebra::Vector2;
-use serp_core::global_path::{ConfigError, GridPlanner, OccupancyGrid, PlanError, PlannerConfig};
+use serp_core::global_path::{ConfigError, GridPlanner, OccupancyGrid, PlannerConfig};
 use serp_core::kinematics::Pose;
 use serp_core::reference::PathTracker;
 use serp_hal::perception::MAX_POINTS;
@@ -18,11 +24,14 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::watch;
 use tokio::time::{Instant, MissedTickBehavior, interval};
+use tracing::warn;
 
 /// How often new scans are folded into the grid.
 const SCAN_PERIOD: Duration = Duration::from_millis(100);
 /// Most points of one planned path.
 const MAX_PATH_POINTS: usize = 512;
+/// Failed replans in a row after which a goal that had a path is abandoned.
+pub const ABANDON_AFTER: u32 = 3;
 
 /// The navigator's state.
 pub struct Navigator {
@@ -35,7 +44,21 @@ pub struct Navigator {
     replan_period: Duration,
     goal: watch::Receiver<ActiveGoal>,
     last_scan: Option<(u32, Instant)>,
-    last_error: Option<PlanError>,
+    /// The current goal's planning so far.
+    progress: Progress,
+}
+
+/// How planning for the current goal went.
+#[derive(Clone, Copy, Debug, Default)]
+struct Progress {
+    /// A path was delivered.
+    delivered: bool,
+    /// Failed plans in a row.
+    failures: u32,
+    /// The last failure's reason (reported once per kind).
+    last_error: Option<Reason>,
+    /// The goal was given up: no more planning for it.
+    given_up: bool,
 }
 
 impl Navigator {
@@ -66,7 +89,7 @@ impl Navigator {
             replan_period: Duration::from_secs_f64(replan_period),
             goal,
             last_scan: None,
-            last_error: None,
+            progress: Progress::default(),
         })
     }
 
@@ -84,13 +107,14 @@ impl Navigator {
                         return;
                     }
                     next_plan = Instant::now();
-                    self.last_error = None;
+                    self.progress = Progress::default();
                 }
             }
             self.integrate();
             let goal = *self.goal.borrow();
             if let Some((seq, goal)) = goal
                 && Instant::now() >= next_plan
+                && !self.progress.given_up
             {
                 next_plan = Instant::now() + self.replan_period;
                 self.plan(seq, Vector2::new(goal.x, goal.y));
@@ -128,23 +152,34 @@ impl Navigator {
         let Some(start) = self.start(status.localised, status.pose) else {
             return;
         };
-        let result = self.planner.plan(&self.grid, start, goal, &mut self.path);
-        match result.map_err(PlanFailure::Plan).and_then(|_| {
-            PathTracker::new(&self.path).map_err(|e| PlanFailure::Path(e.to_string()))
-        }) {
+        let planned = self
+            .planner
+            .plan(&self.grid, start, goal, &mut self.path)
+            .map_err(|e| (plan_reason(&e), e.to_string()))
+            .and_then(|_| {
+                PathTracker::new(&self.path)
+                    .map_err(|e| (Reason::PlannerFault, format!("path unusable: {e}")))
+            });
+        match planned {
             Ok(tracker) => {
-                self.last_error = None;
-                let mut slot = self.shared.path.lock();
-                slot.version += 1;
-                slot.seq = seq;
-                slot.path = Some(tracker);
+                self.progress = Progress {
+                    delivered: true,
+                    ..Progress::default()
+                };
+                self.deliver(seq, Some(tracker), None);
             }
-            Err(PlanFailure::Plan(e)) => self.report(seq, e),
-            Err(PlanFailure::Path(e)) => self
-                .shared
-                .events
-                .emit(Severity::Warning, format_args!("path unusable: {e}")),
+            Err((why, detail)) => self.failed(seq, why, &detail),
         }
+    }
+
+    /// Hands `path` (or none, ending the goal with `end`) for goal request `seq` to the
+    /// control loop.
+    fn deliver(&self, seq: u64, path: Option<PathTracker>, end: Option<Outcome>) {
+        let mut slot = self.shared.path.lock();
+        slot.version += 1;
+        slot.seq = seq;
+        slot.path = path;
+        slot.end = end;
     }
 
     /// The robot's position, or the last perception pose before the loop has one.
@@ -156,24 +191,29 @@ impl Navigator {
         snapshot.perception.pose.map(|p| Vector2::new(p.x, p.y))
     }
 
-    /// Reports a planning failure once per kind (the control loop holds without a path).
-    fn report(&mut self, seq: u64, e: PlanError) {
-        if self.last_error.as_ref() != Some(&e) {
+    /// A plan for goal request `seq` failed because of `why` (`detail` for the log): a goal
+    /// without a path yet is refused, one that had a path is abandoned after
+    /// [`ABANDON_AFTER`] failures in a row; meanwhile its old path is dropped (it leads into
+    /// what is now blocked) and the control loop holds.
+    fn failed(&mut self, seq: u64, why: Reason, detail: &str) {
+        let p = &mut self.progress;
+        p.failures += 1;
+        let end = if !p.delivered {
+            Some(Outcome::refused(why))
+        } else if p.failures >= ABANDON_AFTER {
+            Some(Outcome::abandoned(why))
+        } else {
+            None
+        };
+        if end.is_some() {
+            warn!(goal = seq, "no global path: {detail}");
+            p.given_up = true;
+        } else if p.last_error != Some(why) {
             self.shared
                 .events
-                .emit(Severity::Warning, format_args!("no global path: {e}"));
-            self.last_error = Some(e);
+                .emit(Severity::Warning, format_args!("no global path: {detail}"));
         }
-        // Drop a path planned for this goal before: it leads into what is now blocked.
-        let mut slot = self.shared.path.lock();
-        slot.version += 1;
-        slot.seq = seq;
-        slot.path = None;
+        p.last_error = Some(why);
+        self.deliver(seq, None, end);
     }
-}
-
-/// Why a plan could not be delivered.
-enum PlanFailure {
-    Plan(PlanError),
-    Path(String),
 }

@@ -4,6 +4,7 @@
 
 use crate::events::Events;
 use crate::global_plan::TaskBoard;
+use crate::nav_outcome::{NavBoard, Outcome};
 use crate::operator::stats::LinkReport;
 use crate::param_state::ParamState;
 use crate::perception_feed::Feed;
@@ -83,7 +84,8 @@ pub enum Mode {
 pub struct Status {
     /// Estimated pose (world frame).
     pub pose: Pose,
-    /// Whether a pose is known (perception seen).
+    /// Whether the robot is localised: a pose from perception no older than
+    /// `perception.stale_after` (goals are refused otherwise).
     pub localised: bool,
     /// Measured speed [m/s].
     pub speed: f64,
@@ -197,6 +199,8 @@ pub struct Delivery {
     pub seq: u64,
     /// The path (after a swap: the control loop's previous path, freed by the navigator).
     pub path: Option<PathTracker>,
+    /// The navigator gives the goal up this way (refused, abandoned): no path will come.
+    pub end: Option<Outcome>,
 }
 
 impl PathMailbox {
@@ -282,6 +286,8 @@ pub struct Shared {
     pub nav: watch::Sender<NavRequest>,
     /// The goal the control loop is driving to.
     pub active_goal: watch::Sender<ActiveGoal>,
+    /// What became of each goal ([`crate::nav_outcome`]).
+    pub goals: NavBoard,
     /// Latest status.
     pub status: Mutex<Status>,
     /// The perception feed's latest frame.
@@ -323,6 +329,7 @@ impl Shared {
             })
             .0,
             active_goal: watch::channel(None).0,
+            goals: NavBoard::new(events.clone()),
             status: Mutex::new(Status::default()),
             feed: Feed::default(),
             path: PathMailbox::default(),
@@ -347,12 +354,33 @@ impl Shared {
         *lock(&self.status)
     }
 
-    /// Queues a navigation request (replacing any unread one).
-    pub fn request(&self, kind: NavKind) {
-        self.nav.send_modify(|r| {
+    /// Queues a navigation request (replacing any unread one) and returns its number (a
+    /// goal's id).
+    pub fn request(&self, kind: NavKind) -> u64 {
+        self.request_unless_changed(kind, None).unwrap_or_default()
+    }
+
+    /// Queues a navigation request — with `seen`, only if the last request is still number
+    /// `seen` — and returns its number; `None` if another came first. A goal gets its record
+    /// on [`Shared::goals`] (a hold cancels the one in progress) before the control loop can
+    /// see the request.
+    pub fn request_unless_changed(&self, kind: NavKind, seen: Option<u64>) -> Option<u64> {
+        let mut issued = None;
+        self.nav.send_if_modified(|r| {
+            if seen.is_some_and(|seen| r.seq != seen) {
+                return false;
+            }
             r.seq += 1;
             r.kind = kind;
+            match kind {
+                NavKind::Goal(goal) => self.goals.begin(r.seq, goal),
+                NavKind::Hold(why) => self.goals.hold(why),
+                NavKind::None => {}
+            }
+            issued = Some(r.seq);
+            true
         });
+        issued
     }
 }
 

@@ -73,13 +73,14 @@ async fn a_control_tick_allocates_only_clarabels_one_per_solve() {
         y: 0.0,
         yaw: None,
     };
-    shared.request(NavKind::Goal(goal));
     let mut now = Instant::now();
     let mut pose = Pose::new(0.0, 0.0, 0.0);
     let mut points = Vec::with_capacity(1024);
     let (mut allocations, mut measured) = (0, 0);
     for tick in 0..120u32 {
         if tick == 1 {
+            // A goal is taken once the robot is localised (the first scan came at tick 0).
+            shared.request(NavKind::Goal(goal));
             let path = [Vector2::new(0.0, 0.0), Vector2::new(20.0, 0.0)];
             let mut slot = shared.path.lock();
             (slot.version, slot.seq, slot.path) = (1, 1, Some(PathTracker::new(&path).unwrap()));

@@ -56,7 +56,15 @@ impl Rig {
         };
         let hb = rig.ask(json!({"op": "wait_heartbeat", "timeout": 30.0}));
         assert_eq!(hb["ok"], true, "no heartbeat from serpd: {hb}");
+        rig.wait_localised(30.0);
         rig
+    }
+
+    /// Waits until serpd is localised (it refuses goals before); fails after `limit` [s].
+    pub fn wait_localised(&self, limit: f64) {
+        self.sil.until(limit, "serpd localised", |s| {
+            (s["status"]["localised"] == true).then_some(())
+        });
     }
 
     /// Sends one command to the ground station and returns its reply.

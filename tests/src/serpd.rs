@@ -3,8 +3,10 @@
 //! commands that start `serp-sim` on the corridor scenario and `serpd run` to match.
 
 use crate::{binary, free_udp_ports, repo};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 /// Options of a run.
 pub struct Setup {
@@ -65,6 +67,8 @@ pub struct Sil {
     pub listen: bool,
     sim_bus: String,
     feed: String,
+    /// Where serpd takes perception from, and where it listens for it.
+    feed_ends: (SocketAddr, SocketAddr),
 }
 
 impl Sil {
@@ -89,6 +93,10 @@ impl Sil {
             listen: setup.listen,
             sim_bus,
             feed: format!("udp://127.0.0.1:{},127.0.0.1:{}", ports[2], ports[3]),
+            feed_ends: (
+                SocketAddr::from(([127, 0, 0, 1], ports[2])),
+                SocketAddr::from(([127, 0, 0, 1], ports[3])),
+            ),
         }
     }
 
@@ -99,6 +107,14 @@ impl Sil {
 
     /// `serp-sim` on the corridor scenario, printing ground truth every 50 ms.
     pub fn simulator(&self) -> Command {
+        let mut sim = self.simulator_without_feed();
+        sim.args(["--feed", &self.feed]);
+        sim
+    }
+
+    /// `serp-sim` as [`Sil::simulator`], but sending no perception: the base only (a test
+    /// may send perception itself, from [`Sil::feed_ends`]'s first address).
+    pub fn simulator_without_feed(&self) -> Command {
         let mut sim = Command::new(binary("serp-sim", "serp-sim"));
         sim.args([
             "--bus",
@@ -107,24 +123,58 @@ impl Sil {
             "0.05",
             "--scenario",
         ])
-        .arg(repo().join("sim-hil/scenarios/corridor.toml"))
-        .args(["--feed", &self.feed]);
+        .arg(repo().join("sim-hil/scenarios/corridor.toml"));
         sim
+    }
+
+    /// The perception feed's ends: the source serpd believes, and where serpd listens.
+    pub fn feed_ends(&self) -> (SocketAddr, SocketAddr) {
+        self.feed_ends
     }
 
     /// The running daemon's `status` reply (its control socket).
     pub fn status(&self) -> serde_json::Value {
+        self.try_status()
+            .expect("a status reply on serpd's control socket")
+    }
+
+    /// The running daemon's `status` reply; `None` if no daemon answers (yet).
+    pub fn try_status(&self) -> Option<serde_json::Value> {
         use std::io::{BufRead, Write};
-        let mut stream =
-            std::os::unix::net::UnixStream::connect(&self.socket).expect("serpd's control socket");
-        stream
-            .write_all(b"{\"cmd\":\"status\"}\n")
-            .expect("status request");
+        let mut stream = std::os::unix::net::UnixStream::connect(&self.socket).ok()?;
+        stream.write_all(b"{\"cmd\":\"status\"}\n").ok()?;
         let mut line = String::new();
-        std::io::BufReader::new(stream)
-            .read_line(&mut line)
-            .expect("status reply");
-        serde_json::from_str(&line).expect("status JSON")
+        std::io::BufReader::new(stream).read_line(&mut line).ok()?;
+        serde_json::from_str(&line).ok()
+    }
+
+    /// Polls the daemon's `status` until `want` makes a value of it; fails after `limit` [s]
+    /// with `what` and the last status.
+    pub fn until<T>(
+        &self,
+        limit: f64,
+        what: &str,
+        mut want: impl FnMut(&serde_json::Value) -> Option<T>,
+    ) -> T {
+        let end = Instant::now() + Duration::from_secs_f64(limit);
+        let mut last = None;
+        while Instant::now() < end {
+            if let Some(status) = self.try_status() {
+                if let Some(found) = want(&status) {
+                    return found;
+                }
+                last = Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("{what}: not within {limit} s; last status: {last:?}");
+    }
+
+    /// `serpd ARGS --config <this run's config>`: a client command (`goal`, `status`, …).
+    pub fn cli(&self, args: &[&str]) -> Command {
+        let mut cli = Command::new(binary("serpd", "serpd"));
+        cli.args(args).arg("--config").arg(&self.config);
+        cli
     }
 
     /// `serpd run` with this run's configuration, stdout discarded.

@@ -28,12 +28,13 @@ pub(crate) use setup::Setup;
 pub(crate) use wiring::SIM_CONFIG;
 
 use crate::daemon::RunError;
-use crate::state::NavKind;
+use crate::state::{NavKind, Shared};
 use report::{Report, banner, prepare_report, summary, write_outputs};
 use sim::{SimProcess, find_sim};
 use std::fmt;
 use std::io::{self, Write as _};
 use std::path::PathBuf;
+use std::time::Duration;
 use track::{Tracker, follow};
 use wiring::{Wires, daemon_config};
 
@@ -165,6 +166,25 @@ pub(crate) fn say(args: fmt::Arguments<'_>) {
     let _ = writeln!(io::stdout().lock(), "{args}");
 }
 
+/// How long the demo waits for the first pose from serp-sim's perception feed.
+const LOCALISE_TIMEOUT: Duration = Duration::from_secs(15);
+
+/// Waits until the daemon is localised (a goal is refused before), at most
+/// [`LOCALISE_TIMEOUT`].
+async fn localised(shared: &Shared) -> Result<(), DemoError> {
+    let deadline = tokio::time::Instant::now() + LOCALISE_TIMEOUT;
+    while !shared.status().localised {
+        if tokio::time::Instant::now() >= deadline {
+            return Err(DemoError::Setup(format!(
+                "no pose from serp-sim's perception feed within {} s",
+                LOCALISE_TIMEOUT.as_secs()
+            )));
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    Ok(())
+}
+
 /// Runs the demo (see the module doc) and returns how the run ended; `tap` comes from
 /// [`init_logging`].
 pub async fn run(options: Options, mut tap: EventTap) -> Result<Outcome, DemoError> {
@@ -183,6 +203,7 @@ pub async fn run(options: Options, mut tap: EventTap) -> Result<Outcome, DemoErr
     let daemon = sim.start_daemon(config).await?;
     let shared = daemon.shared().clone();
     if let Some(goal) = setup.goal {
+        localised(&shared).await?;
         shared.request(NavKind::Goal(goal));
     }
     let mut outcome = None;

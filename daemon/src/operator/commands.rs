@@ -193,8 +193,11 @@ impl<B: Base> Link<B> {
                 return Err(Refused::NotArmed);
             }
             let status = self.shared.status();
+            if !status.localised {
+                return Err(Refused::NotLocalised);
+            }
             let at = Frame {
-                pose: status.localised.then_some(status.pose),
+                pose: Some(status.pose),
                 origin: self.config.origin.as_ref(),
                 map: self.config.map,
             };

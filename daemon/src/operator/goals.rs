@@ -77,7 +77,7 @@ pub enum Refused {
     NotFinite,
     /// A global goal, but no `[operator] origin`.
     NoOrigin,
-    /// A relative goal before any pose is known.
+    /// No fresh pose from perception (any goal), or none yet (a relative one).
     NotLocalised,
     /// Outside the map the global path is planned on.
     OffMap {
@@ -104,7 +104,7 @@ impl fmt::Display for Refused {
             Refused::NotPosition => f.write_str("type_mask ignores x,y: send a position"),
             Refused::NotFinite => f.write_str("coordinates not finite"),
             Refused::NoOrigin => f.write_str("lat/lon goal but no [operator] origin"),
-            Refused::NotLocalised => f.write_str("relative goal but no pose yet"),
+            Refused::NotLocalised => f.write_str("not localised: no fresh pose"),
             Refused::OffMap { x, y } => write!(f, "({x:.1}, {y:.1}) is off the map"),
             Refused::NotArmed => f.write_str("not armed"),
             Refused::NotGuided => f.write_str("missions unsupported: send a guided goto"),
