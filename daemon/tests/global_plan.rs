@@ -16,6 +16,7 @@ use serpd::config::{Config, GcotConfig};
 use serpd::control_socket::{self, Request};
 use serpd::daemon::Daemon;
 use serpd::global_plan::TaskState;
+use serpd::nav_wait;
 use serpd::state::Shared;
 use sim_rig::{checked, free_ports, repo, sim_config, simulator};
 use std::net::SocketAddr;
@@ -136,16 +137,18 @@ async fn a_task_drives_the_plans_passages_and_targets_in_order() {
     let server = &LoopbackServer::start(vec![ScriptedResponse::json(200, &reply)]).unwrap();
     with_daemon(server, 1, |shared, socket| async move {
         until(&shared, 30.0, |s| s.status().localised).await;
-        let started = ask(
-            &socket,
-            Request::Task {
-                instruction: "go to the door".into(),
-            },
-        )
-        .await;
-        let session = started["session"].as_str().unwrap().to_string();
+        // `serpd task … --wait`, beside the test's own watch of the robot.
+        let path = socket.clone();
+        let waiter = tokio::spawn(async move {
+            let instruction = "go to the door".to_string();
+            nav_wait::task(&path, instruction, Duration::from_secs(120)).await
+        });
         let seen = until(&shared, 120.0, |s| s.task.report().state == TaskState::Done).await;
         assert_reached_in_order(&seen, &goals);
+        let ending = waiter.await.unwrap();
+        assert_eq!(ending.code, 0, "{ending:?}");
+        let session = ending.record["session"].as_str().unwrap().to_string();
+        assert_eq!(ending.message, format!("task {session} done"));
         let status = ask(&socket, Request::Status).await;
         let task = &status["task"];
         assert_eq!(task["state"], "done", "{status}");
@@ -180,17 +183,13 @@ async fn a_failing_service_leaves_the_robot_holding_and_says_why() {
     with_daemon(server, 1, |shared, socket| async move {
         until(&shared, 30.0, |s| s.status().localised).await;
         let before = shared.status().pose;
-        ask(
-            &socket,
-            Request::Task {
-                instruction: "go to the door".into(),
-            },
-        )
-        .await;
-        until(&shared, 30.0, |s| {
-            s.task.report().state == TaskState::Failed
-        })
-        .await;
+        let instruction = "go to the door".to_string();
+        let ending = nav_wait::task(&socket, instruction, Duration::from_secs(30)).await;
+        assert_eq!(ending.code, nav_wait::EXIT_REFUSED, "{ending:?}");
+        assert!(
+            ending.message.contains(" failed: ") && ending.message.contains("500"),
+            "--wait says why: {ending:?}"
+        );
         sleep(Duration::from_secs(1)).await;
         let status = ask(&socket, Request::Status).await;
         let task = &status["task"];
