@@ -206,9 +206,10 @@ mod tests {
     use serp_hal::base::Health;
     use std::sync::Arc;
     use tokio::sync::watch;
+    use tokio::task::JoinHandle;
 
     /// An armed, localised daemon's shared state serving a control socket in `dir`.
-    async fn daemon(dir: &Path) -> (Arc<Shared>, std::path::PathBuf) {
+    async fn daemon(dir: &Path) -> (Arc<Shared>, std::path::PathBuf, JoinHandle<()>) {
         let (events, _rx) = Events::new(64);
         let shared = Arc::new(Shared::new(
             "r".into(),
@@ -221,8 +222,8 @@ mod tests {
         let path = dir.join("serpd.sock");
         let listener = control_socket::bind(&path).await.unwrap();
         let health = watch::channel(Health::Ready).1;
-        tokio::spawn(control_socket::serve(listener, shared.clone(), health));
-        (shared, path)
+        let server = tokio::spawn(control_socket::serve(listener, shared.clone(), health));
+        (shared, path, server)
     }
 
     fn goal_request(x: f64) -> Request {
@@ -236,7 +237,7 @@ mod tests {
     #[tokio::test]
     async fn a_wait_ends_with_its_goals_outcome_a_newer_goal_or_the_time_limit() {
         let dir = tempfile::tempdir().unwrap();
-        let (shared, path) = daemon(dir.path()).await;
+        let (shared, path, _server) = daemon(dir.path()).await;
         // The "control loop": reaches goal 1, then refuses nothing until told.
         let s = shared.clone();
         let reach = tokio::spawn(async move {
@@ -280,7 +281,7 @@ mod tests {
     #[tokio::test]
     async fn a_refused_goal_a_missing_daemon_and_a_bad_limit_end_the_wait_at_once() {
         let dir = tempfile::tempdir().unwrap();
-        let (shared, path) = daemon(dir.path()).await;
+        let (shared, path, _server) = daemon(dir.path()).await;
         crate::state::lock(&shared.status).localised = false;
         let ending = goal(&path, &goal_request(1.0), Duration::from_secs(5)).await;
         assert_eq!(ending.code, EXIT_REFUSED, "{ending:?}");
@@ -298,6 +299,26 @@ mod tests {
         assert!(limit(0.0).is_err() && limit(-1.0).is_err() && limit(f64::NAN).is_err());
         assert!(limit(f64::INFINITY).is_err());
         assert_eq!(limit(2.5), Ok(Duration::from_millis(2500)));
+    }
+
+    #[tokio::test]
+    async fn a_daemon_that_goes_away_ends_the_wait_saying_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let (_shared, path, server) = daemon(dir.path()).await;
+        let gone = tokio::spawn(async move {
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            server.abort();
+        });
+        let ending = goal(&path, &goal_request(1.0), Duration::from_secs(30)).await;
+        gone.await.unwrap();
+        assert_eq!(ending.code, EXIT_GONE, "{ending:?}");
+        assert!(
+            ending
+                .message
+                .starts_with("serpd went away while waiting for goal #1: "),
+            "{ending:?}"
+        );
+        assert_eq!(ending.record["state"], "pending", "the last record seen");
     }
 
     #[test]

@@ -191,29 +191,65 @@ impl Navigator {
         snapshot.perception.pose.map(|p| Vector2::new(p.x, p.y))
     }
 
-    /// A plan for goal request `seq` failed because of `why` (`detail` for the log): a goal
-    /// without a path yet is refused, one that had a path is abandoned after
-    /// [`ABANDON_AFTER`] failures in a row; meanwhile its old path is dropped (it leads into
+    /// A plan for goal request `seq` failed because of `why` (`detail` for the log): the
+    /// goal ends as [`Progress::fail`] says; meanwhile its old path is dropped (it leads into
     /// what is now blocked) and the control loop holds.
     fn failed(&mut self, seq: u64, why: Reason, detail: &str) {
-        let p = &mut self.progress;
-        p.failures += 1;
-        let end = if !p.delivered {
-            Some(Outcome::refused(why))
-        } else if p.failures >= ABANDON_AFTER {
-            Some(Outcome::abandoned(why))
-        } else {
-            None
-        };
+        let (end, first_of_kind) = self.progress.fail(why);
         if end.is_some() {
             warn!(goal = seq, "no global path: {detail}");
-            p.given_up = true;
-        } else if p.last_error != Some(why) {
+        } else if first_of_kind {
             self.shared
                 .events
                 .emit(Severity::Warning, format_args!("no global path: {detail}"));
         }
-        p.last_error = Some(why);
         self.deliver(seq, None, end);
+    }
+}
+
+impl Progress {
+    /// Counts a failed plan because of `why`. A goal without a path yet is refused, one that
+    /// had a path is abandoned after [`ABANDON_AFTER`] failures in a row. Returns how the
+    /// goal ends, if it does, and whether `why` differs from the last failure's (to report
+    /// once per kind).
+    fn fail(&mut self, why: Reason) -> (Option<Outcome>, bool) {
+        self.failures += 1;
+        let end = if !self.delivered {
+            Some(Outcome::refused(why))
+        } else if self.failures >= ABANDON_AFTER {
+            Some(Outcome::abandoned(why))
+        } else {
+            None
+        };
+        self.given_up = end.is_some();
+        let first_of_kind = self.last_error.replace(why) != Some(why);
+        (end, first_of_kind)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_first_plan_that_fails_refuses_and_a_lost_way_abandons_after_three_in_a_row() {
+        let mut fresh = Progress::default();
+        assert_eq!(
+            fresh.fail(Reason::OffMap),
+            (Some(Outcome::refused(Reason::OffMap)), true)
+        );
+        assert!(fresh.given_up);
+        let mut driving = Progress {
+            delivered: true,
+            ..Progress::default()
+        };
+        assert_eq!(driving.fail(Reason::NoWay), (None, true));
+        assert_eq!(driving.fail(Reason::NoWay), (None, false), "told once");
+        assert!(!driving.given_up, "the world may open again");
+        assert_eq!(
+            driving.fail(Reason::GoalBlocked),
+            (Some(Outcome::abandoned(Reason::GoalBlocked)), true)
+        );
+        assert!(driving.given_up);
     }
 }
