@@ -131,6 +131,71 @@ def render(scene):
     return "{\n" + ",\n".join(parts) + "\n}\n"
 
 
+HUNTER = {"kinematics": "ackermann", "length": 0.98, "width": 0.745, "wheelbase": 0.65,
+          "rear_overhang": 0.165, "max_speed": 1.5, "max_steer": 0.461, "max_accel": 1.0,
+          "max_steer_rate": 1.0}
+DIFF = {"kinematics": "diff", "length": 0.508, "width": 0.43, "max_speed": 1.5,
+        "max_omega": 2.0, "max_accel": 1.5, "max_steer_rate": 4.0}
+
+
+def straight(robot, obstacles, length):
+    """`robot` following the straight path y = 0 from the origin to x = length."""
+    return {
+        "robot": robot,
+        "start": [0.0, 0.0, 0.0],
+        "goal": [length, 0.0, 0.0],
+        "path": [(0.0, 0.0), (length, 0.0)],
+        "ref_speed": 1.0,
+        "obstacles": obstacles,
+        "dt": 0.1,
+        "horizon": 10,
+        "max_steps": 400,
+        "goal_tolerance": 0.3,
+    }
+
+
+def overlap(robot, depth):
+    """A 1 x 1 m box beside the straight path, reaching `depth` metres into the footprint swept
+    along it; the far side is open for 1.5 m beyond the path."""
+    edge = robot["width"] / 2 - depth
+    obstacles = box((5.0, edge), (6.0, edge + 1.0)) + wall((-1.0, -1.5), (13.0, -1.5))
+    return straight(robot, obstacles, 12.0)
+
+
+def slalom():
+    """Hunter on a straight path through 0.3 m posts 0.2 m either side of it, 4 m apart."""
+    obstacles = []
+    for n, x in enumerate([3.0, 7.0, 11.0, 15.0]):
+        obstacles += post((x, 0.2 if n % 2 == 0 else -0.2), 0.15)
+    return straight(HUNTER, obstacles, 18.0)
+
+
+def post_field():
+    """The diff-drive robot on a straight path through a field of 0.15 m posts, some on the
+    path; posts are at least 0.9 m apart, so a gap is always wider than the robot."""
+    seed, centres = 7, []
+    while len(centres) < 30:
+        seed = (seed * 6364136223846793005 + 1442695040888963407) % 2**64
+        x = 1.5 + (seed >> 40) / 2**24 * 10.0
+        seed = (seed * 6364136223846793005 + 1442695040888963407) % 2**64
+        y = -2.0 + (seed >> 40) / 2**24 * 4.0
+        if all(math.dist((x, y), c) >= 0.9 for c in centres):
+            centres.append((x, y))
+    obstacles = [p for c in centres for p in post(c, 0.075)]
+    return straight(DIFF, obstacles, 13.0)
+
+
+def overlapping():
+    """The scenes whose straight path runs into an obstacle (the MPC must leave it)."""
+    scenes = {}
+    for name, robot in [("hunter", HUNTER), ("diff", DIFF)]:
+        for depth in (0.1, 0.2, 0.3):
+            scenes[f"overlap_{name}_{round(depth * 100)}"] = overlap(robot, depth)
+    scenes["slalom_hunter"] = slalom()
+    scenes["post_field_diff"] = post_field()
+    return scenes
+
+
 def main():
     here = os.path.dirname(os.path.abspath(__file__))
     for name, make in [("corridor_hunter", corridor_hunter), ("field_diff", field_diff)]:
@@ -143,6 +208,11 @@ def main():
             f.write(render(scene))
         print(f"{target}: {len(scene['obstacles'])} obstacle points, "
               f"path clearance {clearance:.2f} m")
+    for name, scene in overlapping().items():
+        target = os.path.join(here, f"{name}.json")
+        with open(target, "w", encoding="utf-8") as f:
+            f.write(render(scene))
+        print(f"{target}: {len(scene['obstacles'])} obstacle points, path runs into them")
 
 
 if __name__ == "__main__":

@@ -93,3 +93,44 @@ fn diff_drive_crosses_a_cluttered_field() {
     );
     assert_drives(&s, &w);
 }
+
+/// Runs a scene whose straight reference path runs into an obstacle: the robot must leave
+/// the path, pass beside it without contact and reach the goal within the scene's step cap
+/// (which bounds the time: a stall before the obstacle ends the run unreached).
+fn drives_past(name: &str, text: &str) {
+    let s = serp_core::scene::parse(text).unwrap();
+    let w = World {
+        points: s.obstacles.clone(),
+    };
+    let summary = assert_drives(&s, &w);
+    eprintln!(
+        "{name}: {} steps, min clearance {:.3} m",
+        summary.steps, summary.min_clearance
+    );
+    assert_eq!(summary.failed_ticks, 0, "{name}: {summary:?}");
+}
+
+// Known failure: the MPC stops 0.1–0.2 m short of the obstacle instead of steering round it.
+// The K nearest points are on the face ahead, whose linearised distance grows only with
+// forward retreat, not with a sideways move (the box corner lies within the footprint's
+// width), so the QP sees no gain from leaving the path and q_s holds it on the path.
+macro_rules! overlap_scene {
+    ($($test:ident => $file:literal,)*) => {$(
+        #[test]
+        #[ignore = "MPC stalls before an obstacle on its reference path (see above)"]
+        fn $test() {
+            drives_past($file, include_str!(concat!("../scenes/", $file)));
+        }
+    )*};
+}
+
+overlap_scene! {
+    hunter_passes_a_box_0_1_m_into_its_path => "overlap_hunter_10.json",
+    hunter_passes_a_box_0_2_m_into_its_path => "overlap_hunter_20.json",
+    hunter_passes_a_box_0_3_m_into_its_path => "overlap_hunter_30.json",
+    diff_drive_passes_a_box_0_1_m_into_its_path => "overlap_diff_10.json",
+    diff_drive_passes_a_box_0_2_m_into_its_path => "overlap_diff_20.json",
+    diff_drive_passes_a_box_0_3_m_into_its_path => "overlap_diff_30.json",
+    hunter_slaloms_through_posts_on_its_path => "slalom_hunter.json",
+    diff_drive_crosses_a_field_of_thin_posts => "post_field_diff.json",
+}
