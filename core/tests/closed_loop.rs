@@ -114,6 +114,9 @@ fn drives_past(name: &str, text: &str) {
 // The K nearest points are on the face ahead, whose linearised distance grows only with
 // forward retreat, not with a sideways move (the box corner lies within the footprint's
 // width), so the QP sees no gain from leaving the path and q_s holds it on the path.
+// Measured: with q_s = 0.1 (not a fix: it loosens tracking everywhere) the 0.1 m overlaps and
+// the post field pass, the 0.3 m Hunter overlap still stalls; d_min = 0, eta = 0, p_v = 0.1
+// or bk = 0.01 do not free the box overlaps, and neither does an exact (l1) clearance penalty.
 macro_rules! overlap_scene {
     ($($test:ident => $file:literal,)*) => {$(
         #[test]
