@@ -1,18 +1,37 @@
-//! Reference generation: turns a global path (polyline) and the current pose into the MPC's T
+//! Reference generation: turns a global path and the current pose into the MPC's T
 //! reference samples s*_h, v*_h.
 //!
-//! The pose is projected onto the path: the first time over the whole path, then forward from
-//! the last projection only (so a path that loops back near itself is not short-cut). Samples are spaced `v_ref·dt` along the
-//! path from the projection; their heading is the path tangent; the speed tapers to zero at
-//! the end of the path as `min(v_ref, √(2·a·remaining))`, so the robot stops on the goal.
+//! Two trackers share the projection:
+//!
+//! - [`PathTracker`] follows a polyline, forward. The pose is projected onto the path: the
+//!   first time over the whole path, then forward from the last projection only (so a path
+//!   that loops back near itself is not short-cut). Samples are spaced `v_ref·dt` along the
+//!   path from the projection; their heading is the path tangent; the speed tapers to zero at
+//!   the end of the path as `min(v_ref, √(2·a·remaining))`, so the robot stops on the goal.
+//! - [`SegmentTracker`] follows a planned path of [`PathPoint`]s whose direction of travel
+//!   changes at cusps (Hybrid-A*'s forward and reverse stretches). It tracks one stretch at a
+//!   time, projecting only onto it (a later stretch that passes nearby is never jumped to);
+//!   the samples carry the path's poses' heading (the robot's: in reverse it faces away from
+//!   its motion) and a signed speed (−v_ref in reverse) tapering to zero at the stretch's end.
+//!   Once the robot stands at the cusp — within [`CUSP_TOLERANCE`] of it along the path and
+//!   slower than [`STOPPED_SPEED`] — the next stretch is tracked. The last stretch ends at the
+//!   goal, with the goal heading.
 
-use crate::kinematics::Pose;
+use crate::hybrid_astar::{Direction, PathPoint};
+use crate::kinematics::{Pose, wrap_angle};
 use crate::mpc::RefPoint;
 use nalgebra::Vector2;
 use std::fmt;
+use std::ops::Range;
 
 /// How far ahead of the last projection the next one may jump [m].
 const SEARCH_AHEAD: f64 = 3.0;
+
+/// A stretch counts as driven when the projection is this close to its end [m].
+pub const CUSP_TOLERANCE: f64 = 0.25;
+
+/// The robot counts as stopped at a cusp below this speed [m/s].
+pub const STOPPED_SPEED: f64 = 0.1;
 
 /// The path cannot be followed.
 #[derive(Clone, Debug, PartialEq)]
@@ -34,13 +53,109 @@ impl fmt::Display for PathError {
 
 impl std::error::Error for PathError {}
 
+/// Points of a path and the arc length at each: what the trackers project onto.
+#[derive(Clone, Debug)]
+struct Polyline {
+    points: Vec<Vector2<f64>>,
+    /// Arc length at each point [m].
+    arc: Vec<f64>,
+}
+
+impl Polyline {
+    fn with_capacity(n: usize) -> Self {
+        Polyline {
+            points: Vec::with_capacity(n),
+            arc: Vec::with_capacity(n),
+        }
+    }
+
+    /// Appends `p` (the `i`-th input point) unless it repeats the last point; returns
+    /// whether it was appended.
+    fn push(&mut self, p: Vector2<f64>, i: usize) -> Result<bool, PathError> {
+        if !(p.x.is_finite() && p.y.is_finite()) {
+            return Err(PathError::NonFinite(i));
+        }
+        let Some(last) = self.points.last() else {
+            self.points.push(p);
+            self.arc.push(0.0);
+            return Ok(true);
+        };
+        let step = (p - last).norm();
+        if step <= 1e-9 {
+            return Ok(false);
+        }
+        self.arc.push(self.length() + step);
+        self.points.push(p);
+        Ok(true)
+    }
+
+    /// Total length [m].
+    fn length(&self) -> f64 {
+        self.arc.last().copied().unwrap_or(0.0)
+    }
+
+    /// Arc length of the point of the pieces `pieces` (piece i joins points i and i + 1)
+    /// nearest to `p`, at or after `from` and starting at most `ahead` metres after it.
+    fn project(&self, p: Vector2<f64>, pieces: Range<usize>, from: f64, ahead: f64) -> f64 {
+        let first = self.piece_at(from, pieces.clone());
+        let mut best = (f64::INFINITY, from);
+        for i in first..pieces.end {
+            if self.arc[i] > from + ahead {
+                break;
+            }
+            let (a, b) = (self.points[i], self.points[i + 1]);
+            let len = self.arc[i + 1] - self.arc[i];
+            let t = ((p - a).dot(&(b - a)) / (len * len)).clamp(0.0, 1.0);
+            let distance = (a + (b - a) * t - p).norm();
+            let at = self.arc[i] + t * len;
+            if distance < best.0 && at >= from {
+                best = (distance, at);
+            }
+        }
+        best.1
+    }
+
+    /// Index of the piece among `pieces` containing arc length `at`.
+    fn piece_at(&self, at: f64, pieces: Range<usize>) -> usize {
+        let i = self.arc.partition_point(|&s| s <= at);
+        i.saturating_sub(1).clamp(pieces.start, pieces.end - 1)
+    }
+
+    /// Piece index and fraction along it at arc length `at`, within `pieces`.
+    fn locate(&self, at: f64, pieces: Range<usize>) -> (usize, f64) {
+        let i = self.piece_at(at, pieces);
+        let t = (at - self.arc[i]) / (self.arc[i + 1] - self.arc[i]);
+        (i, t.clamp(0.0, 1.0))
+    }
+
+    /// Point at fraction `t` of piece `i`.
+    fn point(&self, i: usize, t: f64) -> Vector2<f64> {
+        self.points[i] + (self.points[i + 1] - self.points[i]) * t
+    }
+
+    /// Tangent heading of piece `i` [rad].
+    fn tangent(&self, i: usize) -> f64 {
+        let d = self.points[i + 1] - self.points[i];
+        d.y.atan2(d.x)
+    }
+
+    /// All pieces.
+    fn pieces(&self) -> Range<usize> {
+        0..self.points.len() - 1
+    }
+}
+
+/// Speed at arc length `at` of a stretch ending at `end` [m]: `v_ref` [m/s] tapering at
+/// `decel` [m/s²] to stop there.
+fn tapered(v_ref: f64, decel: f64, at: f64, end: f64) -> f64 {
+    v_ref.min((2.0 * decel * (end - at)).max(0.0).sqrt())
+}
+
 /// Follows one global path; build once per path (allocates then), query every tick (no
 /// allocation).
 #[derive(Clone, Debug)]
 pub struct PathTracker {
-    points: Vec<Vector2<f64>>,
-    /// Arc length at each point [m].
-    arc: Vec<f64>,
+    line: Polyline,
     /// Arc length of the last projection [m].
     progress: f64,
     /// Whether a projection has been made (the first one searches the whole path).
@@ -50,27 +165,15 @@ pub struct PathTracker {
 impl PathTracker {
     /// Tracker for a polyline in the world frame [m]; repeated points are dropped.
     pub fn new(path: &[Vector2<f64>]) -> Result<Self, PathError> {
-        let mut points: Vec<Vector2<f64>> = Vec::with_capacity(path.len());
+        let mut line = Polyline::with_capacity(path.len());
         for (i, p) in path.iter().enumerate() {
-            if !(p.x.is_finite() && p.y.is_finite()) {
-                return Err(PathError::NonFinite(i));
-            }
-            if points.last().is_none_or(|q| (p - q).norm() > 1e-9) {
-                points.push(*p);
-            }
+            line.push(*p, i)?;
         }
-        if points.len() < 2 {
+        if line.points.len() < 2 {
             return Err(PathError::TooShort);
         }
-        let mut arc = Vec::with_capacity(points.len());
-        arc.push(0.0);
-        for w in points.windows(2) {
-            let last = arc[arc.len() - 1];
-            arc.push(last + (w[1] - w[0]).norm());
-        }
         Ok(PathTracker {
-            points,
-            arc,
+            line,
             progress: 0.0,
             tracking: false,
         })
@@ -78,7 +181,7 @@ impl PathTracker {
 
     /// Total path length [m].
     pub fn length(&self) -> f64 {
-        self.arc[self.arc.len() - 1]
+        self.line.length()
     }
 
     /// Path length left after the last projection [m].
@@ -88,65 +191,226 @@ impl PathTracker {
 
     /// End point of the path.
     pub fn end(&self) -> Vector2<f64> {
-        self.points[self.points.len() - 1]
+        self.line.points[self.line.points.len() - 1]
     }
 
     /// Projects `pose` onto the path and writes `out.len()` reference samples spaced
     /// `v_ref·dt` [m/s·s] ahead, with speed tapering at deceleration `decel` [m/s²].
     pub fn reference(&mut self, pose: Pose, v_ref: f64, decel: f64, dt: f64, out: &mut [RefPoint]) {
-        self.progress = self.project(Vector2::new(pose.x, pose.y));
+        let ahead = if self.tracking {
+            SEARCH_AHEAD
+        } else {
+            f64::INFINITY
+        };
+        let position = Vector2::new(pose.x, pose.y);
+        let pieces = self.line.pieces();
+        self.progress = self
+            .line
+            .project(position, pieces.clone(), self.progress, ahead);
         self.tracking = true;
         let total = self.length();
         for (h, r) in out.iter_mut().enumerate() {
             let at = (self.progress + v_ref.abs() * dt * (h + 1) as f64).min(total);
-            let (position, heading) = self.sample(at);
-            let v = v_ref.min((2.0 * decel * (total - at)).max(0.0).sqrt());
+            let (i, t) = self.line.locate(at, pieces.clone());
+            let p = self.line.point(i, t);
             *r = RefPoint {
-                pose: Pose::new(position.x, position.y, heading),
-                v,
+                pose: Pose::new(p.x, p.y, self.line.tangent(i)),
+                v: tapered(v_ref, decel, at, total),
+            };
+        }
+    }
+}
+
+/// One stretch of constant direction of a [`SegmentTracker`]'s path.
+#[derive(Clone, Copy, Debug)]
+struct Stretch {
+    /// Its pieces (piece i joins points i and i + 1).
+    pieces: (usize, usize),
+    /// +1 forward, −1 in reverse.
+    sign: f64,
+}
+
+impl Stretch {
+    fn pieces(self) -> Range<usize> {
+        self.pieces.0..self.pieces.1
+    }
+}
+
+/// Follows a planned path with forward and reverse stretches (see the module
+/// documentation); build once per path (allocates then), query every tick (no allocation).
+#[derive(Clone, Debug)]
+pub struct SegmentTracker {
+    line: Polyline,
+    /// The robot's heading at each point [rad], continuous along the path.
+    headings: Vec<f64>,
+    stretches: Vec<Stretch>,
+    /// The stretch being tracked.
+    current: usize,
+    /// Arc length of the last projection [m].
+    progress: f64,
+    /// Whether a projection has been made (the first one searches the whole first stretch).
+    tracking: bool,
+}
+
+impl SegmentTracker {
+    /// Tracker for `path` (world frame [m, rad]), split at its cusps
+    /// (as [`segments`](crate::hybrid_astar::segments) splits it). Points repeating the last position only update its heading (a turn in
+    /// place); stretches of no length are dropped.
+    pub fn new(path: &[PathPoint]) -> Result<Self, PathError> {
+        let mut tracker = SegmentTracker {
+            line: Polyline::with_capacity(path.len()),
+            headings: Vec::with_capacity(path.len()),
+            stretches: Vec::new(),
+            current: 0,
+            progress: 0.0,
+            tracking: false,
+        };
+        let mut open: Option<(usize, Direction)> = None;
+        for (i, p) in path.iter().enumerate() {
+            if i > 0 && open.is_none_or(|(_, d)| d != p.direction) {
+                tracker.close(open);
+                open = Some((tracker.line.points.len() - 1, p.direction));
+            }
+            tracker.push(p.pose, i)?;
+        }
+        tracker.close(open);
+        if tracker.stretches.is_empty() {
+            return Err(PathError::TooShort);
+        }
+        Ok(tracker)
+    }
+
+    /// Ends the stretch `open` (its first point and direction) at the last point: dropped
+    /// when of no length, merged into the previous one when of its direction.
+    fn close(&mut self, open: Option<(usize, Direction)>) {
+        let Some((first, direction)) = open else {
+            return;
+        };
+        let last = self.line.points.len() - 1;
+        if last == first {
+            return;
+        }
+        let sign = if direction == Direction::Reverse {
+            -1.0
+        } else {
+            1.0
+        };
+        match self.stretches.last_mut() {
+            Some(previous) if previous.sign == sign => previous.pieces.1 = last,
+            _ => self.stretches.push(Stretch {
+                pieces: (first, last),
+                sign,
+            }),
+        }
+    }
+
+    /// Appends the `i`-th point's pose; one repeating the last position replaces its heading.
+    fn push(&mut self, pose: Pose, i: usize) -> Result<(), PathError> {
+        if !pose.theta.is_finite() {
+            return Err(PathError::NonFinite(i));
+        }
+        if self.line.push(Vector2::new(pose.x, pose.y), i)? {
+            self.headings.push(pose.theta);
+        } else if let Some(last) = self.headings.last_mut() {
+            *last = pose.theta;
+        }
+        Ok(())
+    }
+
+    /// Total path length, all stretches [m].
+    pub fn length(&self) -> f64 {
+        self.line.length()
+    }
+
+    /// Path length left after the last projection, all stretches [m].
+    pub fn remaining(&self) -> f64 {
+        self.length() - self.progress
+    }
+
+    /// End point of the path (the goal).
+    pub fn end(&self) -> Vector2<f64> {
+        self.line.points[self.line.points.len() - 1]
+    }
+
+    /// Number of stretches of constant direction.
+    pub fn stretch_count(&self) -> usize {
+        self.stretches.len()
+    }
+
+    /// Index of the stretch being tracked (0 first).
+    pub fn stretch(&self) -> usize {
+        self.current
+    }
+
+    /// Whether the stretch being tracked is the last (the one ending at the goal).
+    pub fn on_last_stretch(&self) -> bool {
+        self.current + 1 == self.stretches.len()
+    }
+
+    /// Direction of the stretch being tracked.
+    pub fn direction(&self) -> Direction {
+        if self.stretches[self.current].sign < 0.0 {
+            Direction::Reverse
+        } else {
+            Direction::Forward
+        }
+    }
+
+    /// Projects `pose` (driving at `speed` [m/s]) onto the current stretch — moving on to
+    /// the next one when the robot stands at the cusp — and writes `out.len()` reference
+    /// samples spaced `|v_ref|·dt` [m/s·s] ahead along the stretch, at speed ±`|v_ref|` (−
+    /// in reverse) tapering at deceleration `decel` [m/s²] to 0 at its end.
+    pub fn reference(
+        &mut self,
+        pose: Pose,
+        speed: f64,
+        v_ref: f64,
+        decel: f64,
+        dt: f64,
+        out: &mut [RefPoint],
+    ) {
+        let position = Vector2::new(pose.x, pose.y);
+        self.project(position);
+        let end = self.stretch_end();
+        let at_cusp = end - self.progress <= CUSP_TOLERANCE && speed.abs() < STOPPED_SPEED;
+        if at_cusp && !self.on_last_stretch() {
+            self.current += 1;
+            self.progress = end;
+            self.project(position);
+        }
+        let stretch = self.stretches[self.current];
+        let end = self.stretch_end();
+        for (h, r) in out.iter_mut().enumerate() {
+            let at = (self.progress + v_ref.abs() * dt * (h + 1) as f64).min(end);
+            let (i, t) = self.line.locate(at, stretch.pieces());
+            let p = self.line.point(i, t);
+            let turn = wrap_angle(self.headings[i + 1] - self.headings[i]);
+            let heading = wrap_angle(self.headings[i] + turn * t);
+            *r = RefPoint {
+                pose: Pose::new(p.x, p.y, heading),
+                v: stretch.sign * tapered(v_ref.abs(), decel, at, end),
             };
         }
     }
 
-    /// Arc length of the point of the path nearest to p, searching from the last projection
-    /// to `SEARCH_AHEAD` metres ahead of it (the whole path the first time).
-    fn project(&self, p: Vector2<f64>) -> f64 {
-        let first = self.segment_at(self.progress);
-        let horizon = if self.tracking {
-            self.progress + SEARCH_AHEAD
+    /// Moves the projection along the current stretch to the point nearest `position`
+    /// (searching the whole first stretch the first time, else [`SEARCH_AHEAD`] metres
+    /// ahead of the last projection or the cusp).
+    fn project(&mut self, position: Vector2<f64>) {
+        let pieces = self.stretches[self.current].pieces();
+        let from = self.line.arc[pieces.start].max(self.progress);
+        let ahead = if self.tracking {
+            SEARCH_AHEAD
         } else {
             f64::INFINITY
         };
-        let mut best = (f64::INFINITY, self.progress);
-        for i in first..self.points.len() - 1 {
-            if self.arc[i] > horizon {
-                break;
-            }
-            let (a, b) = (self.points[i], self.points[i + 1]);
-            let len = self.arc[i + 1] - self.arc[i];
-            let t = ((p - a).dot(&(b - a)) / (len * len)).clamp(0.0, 1.0);
-            let distance = (a + (b - a) * t - p).norm();
-            let at = self.arc[i] + t * len;
-            if distance < best.0 && at >= self.progress {
-                best = (distance, at);
-            }
-        }
-        best.1
+        self.progress = self.line.project(position, pieces, from, ahead);
+        self.tracking = true;
     }
 
-    /// Index of the segment containing arc length `at`.
-    fn segment_at(&self, at: f64) -> usize {
-        let i = self.arc.partition_point(|&s| s <= at);
-        i.saturating_sub(1).min(self.points.len() - 2)
-    }
-
-    /// Point and tangent heading at arc length `at`.
-    fn sample(&self, at: f64) -> (Vector2<f64>, f64) {
-        let i = self.segment_at(at);
-        let (a, b) = (self.points[i], self.points[i + 1]);
-        let t = ((at - self.arc[i]) / (self.arc[i + 1] - self.arc[i])).clamp(0.0, 1.0);
-        let d = b - a;
-        (a + d * t, d.y.atan2(d.x))
+    /// Arc length at the end of the current stretch [m].
+    fn stretch_end(&self) -> f64 {
+        self.line.arc[self.stretches[self.current].pieces.1]
     }
 }
 
@@ -208,5 +472,137 @@ mod tests {
             PathTracker::new(&[p, bad]).unwrap_err(),
             PathError::NonFinite(1)
         );
+    }
+
+    /// Forward from (0, 0) to (3, 0) facing +x, then in reverse to (0, 0.3) still facing
+    /// about +x (away from the motion): the reverse stretch passes 0.2 m from the first.
+    fn forward_then_reverse() -> Vec<PathPoint> {
+        let point = |x: f64, y: f64, theta: f64, direction| PathPoint {
+            pose: Pose::new(x, y, theta),
+            direction,
+        };
+        let facing = wrap_angle(0.3f64.atan2(-3.0) + std::f64::consts::PI);
+        let mut path: Vec<_> = (0..=30)
+            .map(|i| point(0.1 * f64::from(i), 0.0, 0.0, Direction::Forward))
+            .collect();
+        path.extend((1..=30).map(|i| {
+            let s = f64::from(i) / 30.0;
+            point(3.0 - 3.0 * s, 0.3 * s, facing, Direction::Reverse)
+        }));
+        path
+    }
+
+    #[test]
+    fn forward_then_reverse_references_carry_sign_heading_and_taper() {
+        let mut tracker = SegmentTracker::new(&forward_then_reverse()).unwrap();
+        assert_eq!(tracker.stretch_count(), 2);
+        assert!((tracker.length() - (3.0 + 3.0f64.hypot(0.3))).abs() < 1e-9);
+        let mut out = [RefPoint::default(); 10];
+        tracker.reference(Pose::new(1.0, 0.0, 0.0), 0.8, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.direction(), Direction::Forward);
+        assert!(
+            out.iter().all(|r| r.v == 0.8 && r.pose.theta == 0.0),
+            "{out:?}"
+        );
+        assert!((out[9].pose.x - 1.8).abs() < 1e-9);
+        // Near the cusp, still moving: tapering to a stop on it, never reversing yet.
+        tracker.reference(Pose::new(2.8, 0.0, 0.0), 0.3, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.stretch(), 0);
+        assert!(out[0].v > 0.0 && out[0].v < 0.8, "{out:?}");
+        assert!(out.windows(2).all(|w| w[1].v <= w[0].v));
+        assert_eq!((out[9].v, out[9].pose.x, out[9].pose.y), (0.0, 3.0, 0.0));
+        // Stopped at the cusp: the reverse stretch, at −v_ref, facing away from the motion.
+        tracker.reference(Pose::new(2.9, 0.01, 0.0), 0.02, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.direction(), Direction::Reverse);
+        let facing = 0.3f64.atan2(-3.0) + std::f64::consts::PI;
+        for r in &out {
+            assert_eq!(r.v, -0.8);
+            assert!((wrap_angle(r.pose.theta - facing)).abs() < 1e-9, "{r:?}");
+        }
+        assert!(out[0].pose.x < 2.9 && out[9].pose.x < out[0].pose.x);
+        // The goal: the end of the reverse stretch, tapering to 0 there.
+        tracker.reference(Pose::new(0.3, 0.27, facing), -0.3, 0.8, 0.5, 0.1, &mut out);
+        assert!(out[0].v < 0.0 && out[0].v > -0.8, "{out:?}");
+        assert_eq!(out[9].v, 0.0);
+        assert!(out[9].pose.x.abs() < 1e-9 && (out[9].pose.y - 0.3).abs() < 1e-9);
+        assert!(tracker.on_last_stretch() && tracker.remaining() < 0.31);
+    }
+
+    #[test]
+    fn the_next_stretch_starts_only_when_stopped_at_the_cusp() {
+        let mut tracker = SegmentTracker::new(&forward_then_reverse()).unwrap();
+        let total = tracker.length();
+        let mut out = [RefPoint::default(); 5];
+        // Stopped mid-stretch (an obstacle, a stall): still forward.
+        tracker.reference(Pose::new(1.0, 0.0, 0.0), 0.0, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.stretch(), 0);
+        assert!(
+            (tracker.remaining() - (total - 1.0)).abs() < 1e-9,
+            "counts both"
+        );
+        // Stopped short of the cusp, beyond the tolerance: forward.
+        let short = 3.0 - CUSP_TOLERANCE - 0.05;
+        tracker.reference(Pose::new(short, 0.0, 0.0), 0.0, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.stretch(), 0);
+        // At the cusp but still rolling: forward, to stop on it.
+        tracker.reference(Pose::new(2.9, 0.0, 0.0), 0.2, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.stretch(), 0);
+        // Stopped within the tolerance: reverse.
+        let near = 3.0 - CUSP_TOLERANCE + 0.05;
+        tracker.reference(Pose::new(near, 0.0, 0.0), 0.0, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.stretch(), 1);
+        assert!(out.iter().all(|r| r.v < 0.0));
+        assert!(tracker.remaining() < total - 3.0 + 1e-9);
+    }
+
+    #[test]
+    fn projection_stays_on_its_stretch_when_a_later_one_passes_nearby() {
+        let mut tracker = SegmentTracker::new(&forward_then_reverse()).unwrap();
+        let mut out = [RefPoint::default(); 5];
+        // (1, 0.2) lies on the reverse stretch, 0.2 m off the forward one.
+        tracker.reference(Pose::new(1.0, 0.2, 0.0), 0.0, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.stretch(), 0);
+        assert!((tracker.length() - tracker.remaining() - 1.0).abs() < 1e-9);
+        assert!(out.iter().all(|r| r.v > 0.0 && r.pose.y == 0.0), "{out:?}");
+        // Drifted further towards it while tracking: still the forward stretch.
+        tracker.reference(Pose::new(1.5, 0.16, 0.0), 0.5, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.stretch(), 0);
+        assert!((tracker.length() - tracker.remaining() - 1.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_last_stretch_ends_at_the_goal_heading() {
+        // Straight to (2, 0), then a turn in place to face +y (a repeated position).
+        let mut path: Vec<_> = (0..=20)
+            .map(|i| PathPoint {
+                pose: Pose::new(0.1 * f64::from(i), 0.0, 0.0),
+                direction: Direction::Forward,
+            })
+            .collect();
+        path.push(PathPoint {
+            pose: Pose::new(2.0, 0.0, std::f64::consts::FRAC_PI_2),
+            direction: Direction::Forward,
+        });
+        let mut tracker = SegmentTracker::new(&path).unwrap();
+        assert_eq!(tracker.stretch_count(), 1);
+        assert_eq!(tracker.end(), Vector2::new(2.0, 0.0));
+        let mut out = [RefPoint::default(); 10];
+        tracker.reference(Pose::new(1.5, 0.0, 0.0), 0.5, 0.8, 0.5, 0.1, &mut out);
+        let last = out[9];
+        assert_eq!((last.pose.x, last.v), (2.0, 0.0));
+        assert!((last.pose.theta - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn segment_tracker_rejects_degenerate_paths() {
+        let at = |x: f64, theta: f64| PathPoint {
+            pose: Pose::new(x, 0.0, theta),
+            direction: Direction::Reverse,
+        };
+        let e = SegmentTracker::new(&[at(1.0, 0.0), at(1.0, 1.0)]).unwrap_err();
+        assert_eq!(e, PathError::TooShort);
+        let e = SegmentTracker::new(&[at(1.0, 0.0), at(2.0, f64::NAN)]).unwrap_err();
+        assert_eq!(e, PathError::NonFinite(1));
+        assert_eq!(SegmentTracker::new(&[]).unwrap_err(), PathError::TooShort);
     }
 }
