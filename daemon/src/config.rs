@@ -35,7 +35,10 @@
 //! origin = [-20.0, -20.0]           # world position of the grid's corner [m]
 //! size = [40.0, 40.0]               # [m]
 //! resolution = 0.1                  # [m/cell]
-//! inflation = 0.45                  # obstacle inflation radius [m] (≥ half the width)
+//! inflation = 0.45                  # half-width the global path keeps clear [m] (≥ half the
+//!                                   # width): the planner's footprint is the vehicle's grown
+//!                                   # by inflation − width/2 on every side (car-like:
+//!                                   # Hybrid-A*; diff-drive: the grid inflated by it)
 //!
 //! [control]
 //! rate = 50.0                       # control-loop rate [Hz]
@@ -211,7 +214,9 @@ pub struct MapConfig {
     pub size: [f64; 2],
     /// Cell size [m].
     pub resolution: f64,
-    /// Obstacle inflation radius for the path search [m].
+    /// Half-width the global path keeps clear [m], ≥ half the vehicle width: the planner's
+    /// footprint is the vehicle's grown by `inflation − width/2` (the clearance margin) on
+    /// every side; for diff-drive it is the grid's inflation radius.
     pub inflation: f64,
 }
 

@@ -4,8 +4,11 @@
 //! Each tick: live parameter changes → operator navigation requests → perception snapshot
 //! (copied into buffers sized at start) → pose estimate (the perception pose dead-reckoned
 //! with the base's measured speed and steering since it arrived) → path reference → MPC →
-//! [`crate::safety::Safety::command`] → status. Nothing here allocates once the buffers have been sized:
-//! `tests/control_allocations.rs` counts it.
+//! [`crate::safety::Safety::command`] → status. The path reference drives the planned path's
+//! forward and reverse stretches in turn ([`SegmentTracker`]: signed speeds, the robot's
+//! heading), moving on at each cusp once the measured speed says the robot stopped there.
+//! Nothing here allocates once the buffers have been sized: `tests/control_allocations.rs`
+//! counts it.
 //!
 //! The loop stops the robot and drops its goal (so that nothing resumes by itself) when the
 //! latch is set, when perception goes stale, and when the goal is reached. Only a new goal
@@ -32,7 +35,7 @@ use serp_core::closed_loop::Sensor;
 use serp_core::footprint::Footprint;
 use serp_core::kinematics::{Control, Pose};
 use serp_core::mpc::{ConfigError, Mpc, RefPoint, RobotModel, StepInput};
-use serp_core::reference::PathTracker;
+use serp_core::reference::SegmentTracker;
 use serp_hal::base::{Base, Feedback};
 use serp_hal::perception::MAX_POINTS;
 use std::sync::Arc;
@@ -101,7 +104,7 @@ pub struct ControlLoop<B: Base> {
     reference: Vec<RefPoint>,
     world: Vec<Vector2<f64>>,
     sensor: Sensor,
-    tracker: Option<PathTracker>,
+    tracker: Option<SegmentTracker>,
     path_version: u64,
     goal: ActiveGoal,
     nav: watch::Receiver<NavRequest>,
@@ -382,7 +385,9 @@ impl<B: Base> ControlLoop<B> {
             return stop;
         };
         let to_goal = (pose.x - goal.x).hypot(pose.y - goal.y);
-        if to_goal <= self.config.goal_tolerance {
+        // A path that passes the goal before its last stretch (a manoeuvre) is driven on.
+        let last_stretch = self.tracker.as_ref().is_none_or(|t| t.on_last_stretch());
+        if to_goal <= self.config.goal_tolerance && last_stretch {
             self.recovery.arrived(&self.shared);
             self.end_goal(Outcome::REACHED, Some(pose));
             return stop;
@@ -410,6 +415,7 @@ impl<B: Base> ControlLoop<B> {
         let decel = 0.5 * self.robot.max_accel;
         tracker.reference(
             pose,
+            speed,
             self.config.ref_speed,
             decel,
             params.dt,

@@ -155,6 +155,7 @@ impl Daemon {
         let navigator = Navigator::new(
             shared.clone(),
             &config.map,
+            &config.vehicle,
             config.perception.range,
             config.control.replan_period,
         )

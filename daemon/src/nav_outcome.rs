@@ -26,7 +26,7 @@ use crate::events::{Events, Severity};
 use crate::state::{Goal, HoldReason, lock};
 use heapless::Deque;
 use serde::{Deserialize, Serialize, Serializer};
-use serp_core::global_path::PlanError;
+use serp_core::hybrid_astar::HybridError;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -72,14 +72,19 @@ impl NavState {
 pub enum Reason {
     /// The goal is outside the map the global path is planned on.
     OffMap,
-    /// The goal is in an obstacle or nearer to one than the inflation radius.
+    /// The robot's footprint (grown by the clearance margin) at the goal touches an obstacle
+    /// (at the goal heading; at every heading for a goal without one).
     GoalBlocked,
-    /// The robot is boxed in by obstacles: no free cell reachable from it.
+    /// The robot is boxed in: its footprint (grown by the clearance margin) touches an
+    /// obstacle where it stands.
     StartBlocked,
     /// The robot is outside the map.
     StartOffMap,
     /// No way through from the robot to the goal.
     NoWay,
+    /// The planner's search budget ran out before it found a way (the log and the warning
+    /// event give the count).
+    SearchBudget,
     /// The planner failed for a reason of its own (grid mismatch, path too long, path
     /// unusable).
     PlannerFault,
@@ -112,6 +117,7 @@ impl Reason {
             Reason::StartBlocked => "robot boxed in by obstacles",
             Reason::StartOffMap => "robot off the map",
             Reason::NoWay => "no way through",
+            Reason::SearchBudget => "planner search budget exhausted",
             Reason::PlannerFault => "planner fault",
             Reason::NotLocalised => "not localised",
             Reason::NotArmed => "not armed",
@@ -136,14 +142,15 @@ impl Serialize for Reason {
 
 /// Why the global planner's error `e` ends a goal: the one place planner errors meet
 /// outcomes (a planner with more kinds of error adds its lines here).
-pub fn plan_reason(e: &PlanError) -> Reason {
+pub fn plan_reason(e: &HybridError) -> Reason {
     match e {
-        PlanError::GoalOutside => Reason::OffMap,
-        PlanError::GoalBlocked => Reason::GoalBlocked,
-        PlanError::StartBlocked => Reason::StartBlocked,
-        PlanError::StartOutside => Reason::StartOffMap,
-        PlanError::NoPath => Reason::NoWay,
-        PlanError::GridMismatch | PlanError::PathTooLong { .. } => Reason::PlannerFault,
+        HybridError::GoalOutside => Reason::OffMap,
+        HybridError::GoalInCollision { .. } => Reason::GoalBlocked,
+        HybridError::StartInCollision => Reason::StartBlocked,
+        HybridError::StartOutside => Reason::StartOffMap,
+        HybridError::NoWayThrough { .. } => Reason::NoWay,
+        HybridError::BudgetExhausted { .. } => Reason::SearchBudget,
+        HybridError::GridMismatch | HybridError::PathTooLong { .. } => Reason::PlannerFault,
     }
 }
 
@@ -498,14 +505,28 @@ mod tests {
     #[test]
     fn planner_errors_map_to_reasons_a_user_reads() {
         let cases = [
-            (PlanError::GoalOutside, "off the map"),
-            (PlanError::GoalBlocked, "in an obstacle or too near one"),
-            (PlanError::StartBlocked, "robot boxed in by obstacles"),
-            (PlanError::StartOutside, "robot off the map"),
-            (PlanError::NoPath, "no way through"),
-            (PlanError::GridMismatch, "planner fault"),
+            (HybridError::GoalOutside, "off the map"),
             (
-                PlanError::PathTooLong {
+                HybridError::GoalInCollision { any_heading: false },
+                "in an obstacle or too near one",
+            ),
+            (
+                HybridError::GoalInCollision { any_heading: true },
+                "in an obstacle or too near one",
+            ),
+            (HybridError::StartInCollision, "robot boxed in by obstacles"),
+            (HybridError::StartOutside, "robot off the map"),
+            (HybridError::NoWayThrough { expanded: 12 }, "no way through"),
+            (
+                HybridError::BudgetExhausted {
+                    nodes: 200_000,
+                    expanded: 150_000,
+                },
+                "planner search budget exhausted",
+            ),
+            (HybridError::GridMismatch, "planner fault"),
+            (
+                HybridError::PathTooLong {
                     needed: 600,
                     capacity: 512,
                 },

@@ -1,7 +1,14 @@
 //! The navigator: keeps an occupancy grid of what the perception sees and plans the global
-//! path (A* on the inflated grid, `serp_core::global_path`) to the active goal — at once when
-//! the goal changes, then every `replan_period` so that the path follows the world (a box
-//! appears, a door closes).
+//! path to the active goal — at once when the goal changes, then every `replan_period` so
+//! that the path follows the world (a box appears, a door closes).
+//!
+//! The planner is `serp_core::hybrid_astar`'s footprint-aware one: for a car-like robot
+//! Hybrid-A* with the oriented footprint, forward and in reverse, to the goal's heading when
+//! it has one; for diff-drive grid A* on the inflated grid. Its footprint is the vehicle's
+//! grown by the clearance margin `[map] inflation − width / 2` on every side
+//! ([`planning_profile`]), so `inflation` stays the half-width the planner keeps clear. The
+//! path goes to the control loop as a [`SegmentTracker`], which drives its forward and
+//! reverse stretches one after the other.
 //!
 //! It runs beside the control loop, not in it: planning takes milliseconds and allocates the
 //! path tracker, which the loop then takes over by swapping ([`crate::state::PathMailbox`]).
@@ -14,11 +21,13 @@
 use crate::config::MapConfig;
 use crate::events::Severity;
 use crate::nav_outcome::{Outcome, Reason, plan_reason};
-use crate::state::{ActiveGoal, Shared};
+use crate::state::{ActiveGoal, Goal, Shared};
 use nalgebra::Vector2;
-use serp_core::global_path::{ConfigError, GridPlanner, OccupancyGrid, PlannerConfig};
+use serp_core::global_path::{ConfigError, OccupancyGrid};
+use serp_core::hybrid_astar::{self, FootprintPlanner, HybridConfig, PathPoint};
 use serp_core::kinematics::Pose;
-use serp_core::reference::PathTracker;
+use serp_core::reference::SegmentTracker;
+use serp_core::vehicle::VehicleProfile;
 use serp_hal::perception::MAX_POINTS;
 use std::sync::Arc;
 use std::time::Duration;
@@ -28,8 +37,8 @@ use tracing::warn;
 
 /// How often new scans are folded into the grid.
 const SCAN_PERIOD: Duration = Duration::from_millis(100);
-/// Most points of one planned path.
-const MAX_PATH_POINTS: usize = 512;
+/// Most points of one planned path (they are at most a grid cell apart).
+const MAX_PATH_POINTS: usize = 4096;
 /// Failed replans in a row after which a goal that had a path is abandoned.
 pub const ABANDON_AFTER: u32 = 3;
 
@@ -37,8 +46,8 @@ pub const ABANDON_AFTER: u32 = 3;
 pub struct Navigator {
     shared: Arc<Shared>,
     grid: OccupancyGrid,
-    planner: GridPlanner,
-    path: Vec<Vector2<f64>>,
+    planner: FootprintPlanner,
+    path: Vec<PathPoint>,
     points: Vec<Vector2<f64>>,
     range: f64,
     replan_period: Duration,
@@ -62,10 +71,11 @@ struct Progress {
 }
 
 impl Navigator {
-    /// A navigator on the grid `map`, ignoring scan points beyond `range` [m].
+    /// A navigator on the grid `map` for `vehicle`, ignoring scan points beyond `range` [m].
     pub fn new(
         shared: Arc<Shared>,
         map: &MapConfig,
+        vehicle: &VehicleProfile,
         range: f64,
         replan_period: f64,
     ) -> Result<Self, ConfigError> {
@@ -77,7 +87,10 @@ impl Navigator {
             cells(map.size[0]),
             cells(map.size[1]),
         )?;
-        let planner = GridPlanner::new(&grid, PlannerConfig::new(map.inflation))?;
+        let profile = planning_profile(vehicle, map.inflation);
+        let mut config = HybridConfig::for_profile(vehicle);
+        config.diff_margin = 0.0; // the profile is grown already
+        let planner = FootprintPlanner::new(&grid, &profile, config)?;
         let goal = shared.active_goal.subscribe();
         Ok(Navigator {
             shared,
@@ -117,7 +130,7 @@ impl Navigator {
                 && !self.progress.given_up
             {
                 next_plan = Instant::now() + self.replan_period;
-                self.plan(seq, Vector2::new(goal.x, goal.y));
+                self.plan(seq, goal);
             }
         }
     }
@@ -147,17 +160,21 @@ impl Navigator {
         self.grid.integrate_scan(pose, &self.points, self.range);
     }
 
-    fn plan(&mut self, seq: u64, goal: Vector2<f64>) {
+    fn plan(&mut self, seq: u64, goal: Goal) {
         let status = self.shared.status();
         let Some(start) = self.start(status.localised, status.pose) else {
             return;
+        };
+        let goal = hybrid_astar::Goal {
+            position: Vector2::new(goal.x, goal.y),
+            heading: goal.yaw,
         };
         let planned = self
             .planner
             .plan(&self.grid, start, goal, &mut self.path)
             .map_err(|e| (plan_reason(&e), e.to_string()))
             .and_then(|_| {
-                PathTracker::new(&self.path)
+                SegmentTracker::new(&self.path)
                     .map_err(|e| (Reason::PlannerFault, format!("path unusable: {e}")))
             });
         match planned {
@@ -174,7 +191,7 @@ impl Navigator {
 
     /// Hands `path` (or none, ending the goal with `end`) for goal request `seq` to the
     /// control loop.
-    fn deliver(&self, seq: u64, path: Option<PathTracker>, end: Option<Outcome>) {
+    fn deliver(&self, seq: u64, path: Option<SegmentTracker>, end: Option<Outcome>) {
         let mut slot = self.shared.path.lock();
         slot.version += 1;
         slot.seq = seq;
@@ -182,21 +199,21 @@ impl Navigator {
         slot.end = end;
     }
 
-    /// The robot's position, or the last perception pose before the loop has one.
-    fn start(&self, localised: bool, pose: Pose) -> Option<Vector2<f64>> {
+    /// The robot's pose, or the last perception pose before the loop has one.
+    fn start(&self, localised: bool, pose: Pose) -> Option<Pose> {
         if localised {
-            return Some(Vector2::new(pose.x, pose.y));
+            return Some(pose);
         }
-        let snapshot = self.shared.feed.lock();
-        snapshot.perception.pose.map(|p| Vector2::new(p.x, p.y))
+        self.shared.feed.lock().perception.pose
     }
 
-    /// A plan for goal request `seq` failed because of `why` (`detail` for the log): the
-    /// goal ends as [`Progress::fail`] says; meanwhile its old path is dropped (it leads into
-    /// what is now blocked) and the control loop holds.
+    /// A plan for goal request `seq` failed because of `why` (`detail`, the planner's own
+    /// words with its counts, for the log and the warning event): the goal ends as
+    /// [`Progress::fail`] says; meanwhile its old path is dropped (it leads into what is now
+    /// blocked) and the control loop holds.
     fn failed(&mut self, seq: u64, why: Reason, detail: &str) {
         let (end, first_of_kind) = self.progress.fail(why);
-        if end.is_some() {
+        if end.is_some() && !first_of_kind {
             warn!(goal = seq, "no global path: {detail}");
         } else if first_of_kind {
             self.shared
@@ -204,6 +221,21 @@ impl Navigator {
                 .emit(Severity::Warning, format_args!("no global path: {detail}"));
         }
         self.deliver(seq, None, end);
+    }
+}
+
+/// The vehicle as the planner sees it: grown by the clearance margin `inflation − width/2`
+/// [m] on every side (front, back and both flanks), so paths keep that much clear of what
+/// the perception saw (its cells, the lidar's noise) and `inflation` [m] is the half-width
+/// the planner keeps clear, as on a grid inflated by it. A config check keeps `inflation`
+/// at least half the width.
+pub fn planning_profile(vehicle: &VehicleProfile, inflation: f64) -> VehicleProfile {
+    let margin = (inflation - 0.5 * vehicle.width).max(0.0);
+    VehicleProfile {
+        length: vehicle.length + 2.0 * margin,
+        width: vehicle.width + 2.0 * margin,
+        rear_overhang: vehicle.rear_overhang + margin,
+        ..*vehicle
     }
 }
 
@@ -251,5 +283,16 @@ mod tests {
             (Some(Outcome::abandoned(Reason::GoalBlocked)), true)
         );
         assert!(driving.given_up);
+    }
+
+    #[test]
+    fn the_planning_footprint_is_the_vehicle_grown_by_the_clearance_margin() {
+        let hunter = VehicleProfile::hunter2();
+        let grown = planning_profile(&hunter, 0.5 * hunter.width + 0.1);
+        assert!((grown.width - (hunter.width + 0.2)).abs() < 1e-12);
+        assert!((grown.length - (hunter.length + 0.2)).abs() < 1e-12);
+        assert!((grown.rear_overhang - (hunter.rear_overhang + 0.1)).abs() < 1e-12);
+        assert_eq!(grown.kinematics, hunter.kinematics);
+        assert_eq!(planning_profile(&hunter, 0.5 * hunter.width), hunter);
     }
 }

@@ -13,7 +13,7 @@ use crate::safety::Safety;
 use serde::Serialize;
 use serp_core::kinematics::Pose;
 use serp_core::params::{ParamError, ParamId, PlannerParams};
-use serp_core::reference::PathTracker;
+use serp_core::reference::SegmentTracker;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 use tokio::sync::watch;
 
@@ -198,7 +198,7 @@ pub struct Delivery {
     /// The goal request the path was planned for.
     pub seq: u64,
     /// The path (after a swap: the control loop's previous path, freed by the navigator).
-    pub path: Option<PathTracker>,
+    pub path: Option<SegmentTracker>,
     /// The navigator gives the goal up this way (refused, abandoned): no path will come.
     pub end: Option<Outcome>,
 }

@@ -10,12 +10,12 @@ mod counting_alloc;
 mod recording_base;
 
 use counting_alloc::counted;
-use nalgebra::Vector2;
 use recording_base::RecordingBase;
 use serp_core::ase::OfflineAdvisor;
+use serp_core::hybrid_astar::{Direction, PathPoint};
 use serp_core::kinematics::Pose;
 use serp_core::params::PlannerParams;
-use serp_core::reference::PathTracker;
+use serp_core::reference::SegmentTracker;
 use serp_core::vehicle::VehicleProfile;
 use serpd::config::{ControlConfig, PerceptionConfig};
 use serpd::control::ControlLoop;
@@ -81,9 +81,13 @@ async fn a_control_tick_allocates_only_clarabels_one_per_solve() {
         if tick == 1 {
             // A goal is taken once the robot is localised (the first scan came at tick 0).
             shared.request(NavKind::Goal(goal));
-            let path = [Vector2::new(0.0, 0.0), Vector2::new(20.0, 0.0)];
+            let path = [0.0, 20.0].map(|x| PathPoint {
+                pose: Pose::new(x, 0.0, 0.0),
+                direction: Direction::Forward,
+            });
+            let tracker = SegmentTracker::new(&path).unwrap();
             let mut slot = shared.path.lock();
-            (slot.version, slot.seq, slot.path) = (1, 1, Some(PathTracker::new(&path).unwrap()));
+            (slot.version, slot.seq, slot.path) = (1, 1, Some(tracker));
         }
         if tick % 5 == 0 {
             scan(pose, &mut points);

@@ -56,10 +56,11 @@ pub struct Options {
     /// Set no goal: wait for one over MAVLink (SET_POSITION_TARGET_LOCAL_NED).
     #[arg(long, conflicts_with = "goal")]
     pub no_goal: bool,
-    /// Goal position in the scenario's world frame [m]; the built-in corridor's is 16 0. A
-    /// scenario file has no goal: give `--goal` or `--no-goal` with `--scenario`.
-    #[arg(long, num_args = 2, value_names = ["X", "Y"], allow_negative_numbers = true,
-          value_parser = finite)]
+    /// Goal position in the scenario's world frame [m], and optionally the heading to end
+    /// with [rad]; the built-in corridor's is 16 0. A scenario file has no goal: give
+    /// `--goal` or `--no-goal` with `--scenario`.
+    #[arg(long, num_args = 2..=3, value_names = ["X", "Y", "YAW"],
+          allow_negative_numbers = true, value_parser = finite)]
     pub goal: Option<Vec<f64>>,
     /// The JSON report; the PNG of the run goes next to it, with `.png`.
     #[arg(long, value_name = "PATH", default_value = "demo-report.json")]

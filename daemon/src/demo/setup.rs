@@ -46,7 +46,8 @@ impl Setup {
     }
 
     /// The scenario file `scenario` (default: the built-in corridor) and the goal `goal`
-    /// (X Y [m]; the corridor's by default; required with a file unless `no_goal`).
+    /// (X Y [m] and optionally YAW [rad]; the corridor's by default; required with a file
+    /// unless `no_goal`).
     pub(crate) fn new(
         scenario: Option<&Path>,
         goal: Option<&[f64]>,
@@ -66,8 +67,15 @@ impl Setup {
         let goal = match (goal, no_goal, &path) {
             (_, true, _) => None,
             (Some(&[x, y]), false, _) => Some(Goal { x, y, yaw: None }),
+            (Some(&[x, y, yaw]), false, _) => Some(Goal {
+                x,
+                y,
+                yaw: Some(yaw),
+            }),
             (Some(other), false, _) => {
-                return Err(DemoError::Usage(format!("--goal takes X Y, not {other:?}")));
+                return Err(DemoError::Usage(format!(
+                    "--goal takes X Y [YAW], not {other:?}"
+                )));
             }
             (None, false, None) => Some(BUILT_IN_GOAL),
             (None, false, Some(_)) => {
@@ -106,7 +114,10 @@ mod tests {
         assert_eq!(corridor(&[]).goal, Some(BUILT_IN_GOAL));
         assert_eq!(corridor(&["--no-goal"]).goal, None);
         let goal = corridor(&["--goal", "8", "-0.5"]).goal.unwrap();
-        assert_eq!((goal.x, goal.y), (8.0, -0.5));
+        assert_eq!((goal.x, goal.y, goal.yaw), (8.0, -0.5, None));
+        let goal = corridor(&["--goal", "8", "-0.5", "3.1"]).goal.unwrap();
+        assert_eq!((goal.x, goal.y, goal.yaw), (8.0, -0.5, Some(3.1)));
+        assert!(options(&["--goal", "1", "2", "3", "4"]).is_err());
         assert!(options(&["--goal", "8", "nan"]).is_err());
         assert!(options(&["--goal", "1", "2", "--no-goal"]).is_err());
         assert!(options(&["--timeout", "0"]).is_err());
