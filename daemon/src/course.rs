@@ -6,8 +6,10 @@
 //!   learns the world as it ends up, not its changes), its solid segments and objects sampled
 //!   every [`POINT_SPACING`] as the closed loop's obstacle points.
 //! - **Global path**: A* on an occupancy grid holding all those points, the grid and the
-//!   inflation of the config's `[map]` (grown to cover the scenario, as `serpd demo` does) —
-//!   the navigator's planner, with the whole world known from the start.
+//!   inflation of the config's `[map]` (grown to cover the scenario, as `serpd demo` does),
+//!   with the whole world known from the start. This is the diff-drive flavour of the
+//!   navigator's planner; car-like robots drive Hybrid-A* paths with reverse stretches in the
+//!   daemon, but the closed loop follows a forward polyline, so memorize stays on A*.
 //! - **Scans**: what the perception feed would carry at a pose — the scenario's lidar cast
 //!   into the world, the points in the world frame, as the control loop holds them when the
 //!   daemon captions a failure's scene. Every scan starts the lidar's noise from its seed, so

@@ -7,6 +7,10 @@
 //! it has one; for diff-drive grid A* on the inflated grid. Its footprint is the vehicle's
 //! grown by the clearance margin `[map] inflation − width / 2` on every side
 //! ([`planning_profile`]), so `inflation` stays the half-width the planner keeps clear. The
+//! MPC keeps only the exact footprint clear, so the robot may stand nearer than the margin
+//! to an obstacle (it stopped beside a box): a start the grown footprint collides at is
+//! planned for with the exact footprint by a second planner (car-like, margin > 0 only;
+//! it doubles the planner's memory). The
 //! path goes to the control loop as a [`SegmentTracker`], which drives its forward and
 //! reverse stretches one after the other.
 //!
@@ -24,8 +28,8 @@ use crate::nav_outcome::{Outcome, Reason, plan_reason};
 use crate::state::{ActiveGoal, Goal, Shared};
 use nalgebra::Vector2;
 use serp_core::global_path::{ConfigError, OccupancyGrid};
-use serp_core::hybrid_astar::{self, FootprintPlanner, HybridConfig, PathPoint};
-use serp_core::kinematics::Pose;
+use serp_core::hybrid_astar::{self, FootprintPlanner, HybridConfig, HybridError, PathPoint};
+use serp_core::kinematics::{Kinematics, Pose};
 use serp_core::reference::SegmentTracker;
 use serp_core::vehicle::VehicleProfile;
 use serp_hal::perception::MAX_POINTS;
@@ -47,6 +51,8 @@ pub struct Navigator {
     shared: Arc<Shared>,
     grid: OccupancyGrid,
     planner: FootprintPlanner,
+    /// The planner for the exact footprint, for starts within the margin of an obstacle.
+    exact: Option<FootprintPlanner>,
     path: Vec<PathPoint>,
     points: Vec<Vector2<f64>>,
     range: f64,
@@ -91,11 +97,18 @@ impl Navigator {
         let mut config = HybridConfig::for_profile(vehicle);
         config.diff_margin = 0.0; // the profile is grown already
         let planner = FootprintPlanner::new(&grid, &profile, config)?;
+        let exact = match vehicle.kinematics {
+            Kinematics::Bicycle { .. } if profile != *vehicle => {
+                Some(FootprintPlanner::new(&grid, vehicle, config)?)
+            }
+            _ => None,
+        };
         let goal = shared.active_goal.subscribe();
         Ok(Navigator {
             shared,
             grid,
             planner,
+            exact,
             path: Vec::with_capacity(MAX_PATH_POINTS),
             points: Vec::with_capacity(MAX_POINTS),
             range,
@@ -169,9 +182,11 @@ impl Navigator {
             position: Vector2::new(goal.x, goal.y),
             heading: goal.yaw,
         };
-        let planned = self
-            .planner
-            .plan(&self.grid, start, goal, &mut self.path)
+        let mut planned = self.planner.plan(&self.grid, start, goal, &mut self.path);
+        if let (Err(HybridError::StartInCollision), Some(exact)) = (&planned, &mut self.exact) {
+            planned = exact.plan(&self.grid, start, goal, &mut self.path);
+        }
+        let planned = planned
             .map_err(|e| (plan_reason(&e), e.to_string()))
             .and_then(|_| {
                 SegmentTracker::new(&self.path)
