@@ -3,47 +3,14 @@
 //! PNG of the run.
 
 use serde_json::Value;
-use serp_tests::{binary, free_udp_ports};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::time::Instant;
+use serp_tests::demo::{demo, tail};
+use serp_tests::free_udp_ports;
+use std::path::PathBuf;
 
 /// The demo's `--timeout` here [s] (its default): the corridor takes ≈ 20 s, and up to a
 /// minute more if the robot stalls (under load, now and then, before the 1.2 m door) and
 /// ASE repairs it (each epoch: a 5 s stall window, a 1 m reverse, the approach again).
 const TIMEOUT: f64 = 90.0;
-
-/// `serpd demo ARGS`, with serp-sim's directory first on PATH (the demo looks next to
-/// `serpd` first; prebuilt binaries from `SERP_*_BIN` may live apart). Returns its output and
-/// how long it ran [s].
-fn demo(args: &[&str], report: &Path) -> (Output, f64) {
-    let sim = binary("serp-sim", "serp-sim");
-    let serpd = binary("serpd", "serpd");
-    let dirs = sim.parent().map(Path::to_path_buf).into_iter();
-    let path = std::env::var_os("PATH").unwrap_or_default();
-    let path =
-        std::env::join_paths(dirs.chain(std::env::split_paths(&path))).expect("PATH entries");
-    let began = Instant::now();
-    let out = Command::new(serpd)
-        .arg("demo")
-        .args(args)
-        .arg("--report")
-        .arg(report)
-        .env("PATH", path)
-        .output()
-        .expect("run serpd demo");
-    (out, began.elapsed().as_secs_f64())
-}
-
-/// The tail of a child's output, for failure messages.
-fn tail(bytes: &[u8]) -> String {
-    let text = String::from_utf8_lossy(bytes);
-    let start = text.len().saturating_sub(4000);
-    let start = (start..text.len())
-        .find(|&i| text.is_char_boundary(i))
-        .unwrap_or(0);
-    text[start..].to_owned()
-}
 
 fn report_path(dir: &tempfile::TempDir) -> PathBuf {
     dir.path().join("out").join("demo-report.json")
