@@ -355,6 +355,9 @@ impl Drop for MavProxy {
     }
 }
 
+/// World x of the MAVProxy test's `guided` goto [m].
+const GOTO_X: f64 = 7.5;
+
 #[test]
 fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
     let _one = lock();
@@ -387,10 +390,11 @@ fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
         })
         .unwrap_or_else(|| panic!("position goal not reached from {start}: {}", rig.now()));
     println!("position: from x = {start:.2} to {:.2} m", x(&ahead.1));
-    // `guided LAT LON ALT` as a MISSION_ITEM_INT goto, 8 m north of the origin (world x = 8);
-    // `mode HOLD` on the way stops the robot, `mode GUIDED` and the goto again (as
-    // DO_REPOSITION) finish it.
-    let (lat, lon) = (ORIGIN.0 + 8.0 / 111_200.0, ORIGIN.1);
+    // `guided LAT LON ALT` as a MISSION_ITEM_INT goto, 7.5 m north of the origin (world
+    // x = 7.5; MAVProxy sends yaw 0 with it, and facing north at x = 8 the Hunter's nose
+    // would touch the box the scenario puts at x = 8.75); `mode HOLD` on the way stops the
+    // robot, `mode GUIDED` and the goto again (as DO_REPOSITION) finish it.
+    let (lat, lon) = (ORIGIN.0 + GOTO_X / 111_200.0, ORIGIN.1);
     let guided = format!("guided {lat:.7} {lon:.7} 0");
     mavproxy.say("set guided_use_reposition 0");
     mavproxy.say(&guided);
@@ -399,7 +403,7 @@ fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
     stops_within(&rig, v0, 0.5);
     let held = x(&rig.now());
     assert!(
-        held < 7.0,
+        held < GOTO_X - 0.5,
         "HOLD came too late to tell: stopped at x = {held:.2} m"
     );
     mavproxy.say("mode GUIDED");
@@ -407,7 +411,9 @@ fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
     mavproxy.say("set guided_use_reposition 1");
     mavproxy.say(&guided);
     let near = rig
-        .truth(40.0, |s| (x(s) - 8.0).abs() < 0.5 && speed(s).abs() < 1e-3)
+        .truth(40.0, |s| {
+            (x(s) - GOTO_X).abs() < 0.5 && speed(s).abs() < 1e-3
+        })
         .unwrap_or_else(|| panic!("guided goal not reached: {}", rig.now()));
     println!(
         "guided: held at x = {held:.2} m, then stopped at x = {:.2} m",
