@@ -1,4 +1,5 @@
-//! all-MiniLM-L6-v2 against the cosines measured in FACTS.md. Needs the model: run
+//! all-MiniLM-L6-v2 against cosines measured beforehand with the reference
+//! implementation (0.547, 0.455, 0.111). Needs the model: run
 //! `scripts/fetch-minilm` first; without it these tests fail and say so.
 #![cfg(feature = "minilm")]
 
@@ -30,7 +31,7 @@ fn sports_query_matches_the_measured_cosines_and_their_order() {
     ];
     let got: Vec<f32> = measured.iter().map(|(t, _)| cos(query, t)).collect();
     for ((text, want), got) in measured.iter().zip(&got) {
-        println!("cos({query:?}, {text:?}) = {got:.3} (FACTS.md: {want})");
+        println!("cos({query:?}, {text:?}) = {got:.3} (reference: {want})");
         assert!((got - want).abs() <= 0.03, "{text}: {got} vs {want}");
     }
     assert!(got[0] > got[1] && got[1] > got[2], "{got:?}");

@@ -96,7 +96,7 @@ fn agilex_event_frames_are_padded_to_eight_bytes() {
 
 #[test]
 fn agilex_cannelloni_vector_frames_decode() {
-    // The two AgileX frames of the cannelloni test vector in FACTS.
+    // The two AgileX frames of the reference cannelloni test vector.
     let motion = decode(0x111, &[0x00, 0x96, 0, 0, 0, 0, 0, 0]);
     assert_eq!(motion, Ok(motion_cmd(0.15, 0.0, 0.0, 0.0)));
     let mode = decode(0x421, &[0x01]);
@@ -387,7 +387,7 @@ fn agilex_battery_scaling() {
 
 #[test]
 fn agilex_steering_hunter_numbers() {
-    // FACTS: centre 0.461 rad ↔ inner ≈ 0.58 rad on a Hunter 2.0.
+    // Known figure: centre 0.461 rad ↔ inner ≈ 0.58 rad on a Hunter 2.0.
     let inner = inner_from_centre(0.461, L, W);
     assert!((inner - 0.58).abs() < 0.01, "inner {inner}");
     let centre = centre_from_inner(HUNTER_MAX_INNER_STEER_RAD, L, W);
