@@ -94,6 +94,11 @@ impl Polyline {
         self.arc.last().copied().unwrap_or(0.0)
     }
 
+    /// Last point [m] (a polyline holds at least two: the trackers refuse shorter paths).
+    fn end(&self) -> Vector2<f64> {
+        self.points[self.points.len() - 1]
+    }
+
     /// Arc length of the point of the pieces `pieces` (piece i joins points i and i + 1)
     /// nearest to `p`, at or after `from` and starting at most `ahead` metres after it.
     fn project(&self, p: Vector2<f64>, pieces: Range<usize>, from: f64, ahead: f64) -> f64 {
@@ -191,7 +196,7 @@ impl PathTracker {
 
     /// End point of the path.
     pub fn end(&self) -> Vector2<f64> {
-        self.line.points[self.line.points.len() - 1]
+        self.line.end()
     }
 
     /// Projects `pose` onto the path and writes `out.len()` reference samples spaced
@@ -329,7 +334,7 @@ impl SegmentTracker {
 
     /// End point of the path (the goal).
     pub fn end(&self) -> Vector2<f64> {
-        self.line.points[self.line.points.len() - 1]
+        self.line.end()
     }
 
     /// Number of stretches of constant direction.
