@@ -120,7 +120,7 @@ fn run(case: &Case) -> std::result::Result<Result, String> {
     let path = [Vector2::new(-5.0, 0.0), Vector2::new(1000.0, 0.0)];
     let mut tracker = PathTracker::new(&path).map_err(|e| e.to_string())?;
     let goal = Pose::new(1000.0, 0.0, 0.0);
-    let mut reference = vec![RefPoint::default(); case.horizon];
+    let mut reference = vec![RefPoint::default(); mpc.reference_capacity()];
     let mut obstacles = Vec::with_capacity(case.points);
     let (mut step_ms, mut gradient_ms) = (Vec::new(), Vec::new());
     let (mut failed_steps, mut failed_gradients, mut iterations) = (0, 0, 0u64);

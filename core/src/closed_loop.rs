@@ -49,6 +49,8 @@ pub struct StepRecord {
     pub control: [f64; 2],
     /// Wall time of the MPC tick [ms].
     pub solve_ms: f64,
+    /// The reference's detour round an obstacle on it [m, + left] (see `Plan::detour`).
+    pub detour: f64,
 }
 
 /// Distribution of MPC tick times [ms].
@@ -136,7 +138,7 @@ pub fn run_until(
     let mut mpc = Mpc::new(scenario.robot.clone(), scenario.params).map_err(RunError::Config)?;
     let mut tracker = PathTracker::new(&scenario.path).map_err(RunError::Path)?;
     let mut sensor = Sensor::new(scenario.params.max_points, scenario.sensing_range);
-    let mut reference = vec![RefPoint::default(); scenario.params.horizon];
+    let mut reference = vec![RefPoint::default(); mpc.reference_capacity()];
     let mut times = Vec::with_capacity(scenario.max_steps);
     let fp = &scenario.robot.footprint;
     let (dt, decel) = (scenario.params.dt, 0.5 * scenario.robot.max_accel);
@@ -165,18 +167,20 @@ pub fn run_until(
             obstacles: seen,
         };
         let began = Instant::now();
-        let result = mpc.step(&input).map(|plan| plan.control);
+        let result = mpc.step(&input).map(|plan| (plan.control, plan.detour));
         let solve_ms = began.elapsed().as_secs_f64() * 1e3;
         times.push(solve_ms);
-        control = result.unwrap_or_else(|e: StepError| {
+        let detour;
+        (control, detour) = result.unwrap_or_else(|e: StepError| {
             summary.failed_ticks += 1;
-            e.stop
+            (e.stop, 0.0)
         });
         let flow = on_step(&StepRecord {
             t: step as f64 * dt,
             state: [pose.x, pose.y, pose.theta],
             control: [control.v, control.steer],
             solve_ms,
+            detour,
         });
         let next = scenario.robot.kinematics.step(pose, control, dt);
         summary.path_length += (next.x - pose.x).hypot(next.y - pose.y);

@@ -21,7 +21,7 @@ pub enum ParamId {
     DMax,
     /// Lower bound of the distance variable d_h (safety margin).
     DMin,
-    /// Penalty ρ on d_h above the linearised obstacle distance.
+    /// Exact-penalty weight ρ on the clearance shortfall below d_min.
     Rho,
     /// Proximal weight bk towards the previous solution.
     Bk,
@@ -142,9 +142,9 @@ pub const TABLE: [ParamSpec; 26] = [
     spec(P::DMax, "MPC_D_MAX", "d_max", "m", (0.05, 5.0, 0.5), false, Live,
         "clearance beyond which no further reward is given"),
     spec(P::DMin, "MPC_D_MIN", "d_min", "m", (0.0, 1.0, 0.1), false, Live,
-        "minimum clearance the distance variables must keep"),
-    spec(P::Rho, "MPC_RHO", "rho", "1/m^2", (1.0, 1.0e5, 400.0), false, Live,
-        "penalty on claimed clearance above the linearised obstacle distance"),
+        "clearance the footprint must keep from every obstacle point (a soft-exact constraint)"),
+    spec(P::Rho, "MPC_RHO", "rho", "1/m", (1.0, 1.0e5, 400.0), false, Live,
+        "exact (l1) penalty per metre of clearance below d_min, per horizon step"),
     spec(P::Bk, "MPC_BK", "bk", "1", (1.0e-3, 10.0, 0.1), false, Live,
         "proximal weight keeping each solve near its linearisation point"),
     spec(P::Horizon, "MPC_HORIZON", "horizon", "steps", (2.0, 50.0, 10.0), true, Restart,

@@ -4,18 +4,19 @@
 //! L(P) = Σ_h α‖s_h − s*_h‖² + β(v_h − v*_h)² − γ|d_h|  +  ω‖s_T − s_goal‖
 //! ```
 //!
-//! with respect to P = {q_s, p_v, η} and d_max, by implicit differentiation of the KKT
-//! conditions of the last tick's final QP (OptNet; Amos & Kolter 2017). The active set is read
-//! from clarabel's primal–dual solution (a row is active when its dual exceeds its slack); the
-//! obstacle slacks e of active rows are eliminated into the Hessian (`ρ·aaᵀ`), which is exact.
-//! One factorisation of the reduced system
+//! with respect to P = {q_s, p_v, η} and the clearance bounds d_max and d_min, by implicit
+//! differentiation of the KKT conditions of the last tick's final QP (OptNet; Amos & Kolter
+//! 2017). The active set is read from clarabel's primal–dual solution (a row is active when
+//! its dual exceeds its slack): active obstacle rows `d_h ≤ dist_{h,i}`, the clearance bounds
+//! and the shortfall's sign row enter as equality constraints. One factorisation of the
+//! reduced system
 //!
 //! ```text
 //! [ H    G_𝒜ᵀ ] [d_x]     [∇ₓL]
 //! [ G_𝒜  −δI  ] [d_λ] = − [ 0 ]      ∂L/∂θ = d_xᵀ(∂P/∂θ x* + ∂q/∂θ),  ∂L/∂b_j = −d_λj
 //! ```
 //!
-//! gives all four derivatives (δ = 1e-10 regularises dependent active rows). Unknowns are
+//! gives all five derivatives (δ = 1e-10 regularises dependent active rows). Unknowns are
 //! ordered by horizon step, so the system is banded and solved in O(T·w²) by [`crate::banded`].
 //! The gradient is that of the final QP at its fixed linearisation point and obstacle choice;
 //! [`crate::mpc::Mpc::resolve`] re-solves exactly that QP, so finite differences can check it.
@@ -54,7 +55,7 @@ impl Default for LossWeights {
     }
 }
 
-/// ∂L/∂(q_s, p_v, η, d_max).
+/// ∂L/∂(q_s, p_v, η, d_max, d_min).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ParamGradient {
     /// ∂L/∂q_s.
@@ -65,6 +66,9 @@ pub struct ParamGradient {
     pub eta: f64,
     /// ∂L/∂d_max.
     pub d_max: f64,
+    /// ∂L/∂d_min.
+    #[serde(default)]
+    pub d_min: f64,
 }
 
 /// Loss value and gradient at the last plan.
@@ -118,8 +122,16 @@ pub struct Sensitivity {
     index: Vec<usize>,
     /// Active `d ≤ d_max` rows: reduced index of their multiplier.
     dmax_rows: Vec<usize>,
+    /// Active `d + σ ≥ d_min` rows: reduced index of their multiplier.
+    dmin_rows: Vec<usize>,
+    /// The active rows of one step with their reduced index.
+    rows: Vec<(usize, usize)>,
     size: usize,
     band: usize,
+    /// Leading part of `matrix` written by the last call (cleared by the next).
+    used: usize,
+    /// Kinks of the last call's solution (see [`Sensitivity::kinks`]).
+    kinks: usize,
 }
 
 /// Loss value of the MPC's current plan.
@@ -127,6 +139,12 @@ pub fn loss(mpc: &Mpc, w: &LossWeights, goal: Pose) -> Result<f64, SensitivityEr
     check_finite(mpc, w, goal)?;
     let v = mpc.internals();
     Ok(loss_terms(v.layout, v.x, v.reference, w, goal))
+}
+
+/// Whether a row with multiplier `z` and slack `s` is neither clearly active nor inactive.
+fn ambiguous(z: f64, s: f64) -> bool {
+    let (small, large) = (z.min(s), z.max(s));
+    small > 1e-9 && small > 1e-2 * large
 }
 
 fn check_finite(mpc: &Mpc, w: &LossWeights, goal: Pose) -> Result<(), SensitivityError> {
@@ -176,8 +194,7 @@ impl Sensitivity {
     /// Workspace for `mpc`'s layout.
     pub fn new(mpc: &Mpc) -> Self {
         let l = mpc.layout();
-        // 6 primal + 3 dynamics + at most 5 active bound rows (2 box, 2 rate, 1 clearance).
-        let capacity = 14 * l.t;
+        let capacity = l.t * (l.stage() + Self::rows_per_step(l));
         Sensitivity {
             t: l.t,
             k: l.k,
@@ -186,9 +203,29 @@ impl Sensitivity {
             rhs: vec![0.0; capacity],
             index: vec![usize::MAX; l.n()],
             dmax_rows: Vec::with_capacity(l.t),
+            dmin_rows: Vec::with_capacity(l.t),
+            rows: Vec::with_capacity(Self::rows_per_step(l)),
             size: 0,
             band: 0,
+            used: 0,
+            kinks: 0,
         }
+    }
+
+    /// How far the last gradient's solution is from a smooth point of the QP's solution map:
+    /// rows whose multiplier and slack are within a factor 100 of each other (neither
+    /// clearly active nor inactive), plus active obstacle rows beyond two in a step (points tied for the nearest,
+    /// e.g. a wall parallel to the robot's side: dependent rows). At a kink the loss is not
+    /// differentiable and the gradient is one element of its generalised gradient; ASE's line
+    /// search still only accepts steps that lower the loss.
+    pub fn kinks(&self) -> usize {
+        self.kinks
+    }
+
+    /// Most rows of one step that can be active: 8 control bounds and rates, 3 dynamics,
+    /// 2 clearance bounds, the shortfall's sign, K obstacle rows.
+    fn rows_per_step(l: &Layout) -> usize {
+        14 + l.k
     }
 
     /// Loss and its exact gradient at `mpc`'s last plan.
@@ -219,51 +256,63 @@ impl Sensitivity {
         let v = mpc.internals();
         let l = v.layout;
         let active = |row: usize| v.z[row] > v.s[row];
+        self.matrix[..self.used].iter_mut().for_each(|m| *m = 0.0);
         self.size = 0;
         self.band = 0;
         self.dmax_rows.clear();
-        self.matrix.iter_mut().for_each(|m| *m = 0.0);
-        // Pass 1: number the unknowns. Pass 2 needs every index of step h and h−1 known.
-        let mut rows = [(0usize, 0usize); 14];
+        self.dmin_rows.clear();
+        self.kinks = (l.m_eq()..l.m())
+            .filter(|&row| ambiguous(v.z[row], v.s[row]))
+            .count();
+        // Pass 1 numbers a step's unknowns; its rows need every index of step h and h−1.
         for h in 0..l.t {
-            let mut count = 0;
+            let p = h + 1;
+            self.rows.clear();
             for c in [V, STEER] {
                 self.index[l.u(h, c)] = self.next();
             }
             for c in [V, STEER] {
                 for neg in [false, true] {
                     for row in [l.row_ubox(h, c, neg), l.row_rate(h, c, neg)] {
-                        if active(row) {
-                            rows[count] = (row, self.next());
-                            count += 1;
-                        }
+                        self.push_row_if(active(row), row);
                     }
                 }
             }
             for j in 0..3 {
-                rows[count] = (l.row_dyn(h, j), self.next());
-                count += 1;
+                self.push_row_if(true, l.row_dyn(h, j));
             }
             for j in 0..3 {
-                self.index[l.s(h + 1, j)] = self.next();
+                self.index[l.s(p, j)] = self.next();
             }
-            self.index[l.d(h + 1)] = self.next();
-            let row = l.row_dbox(h + 1, false);
-            if active(row) {
-                rows[count] = (row, self.next());
-                self.dmax_rows.push(rows[count].1);
-                count += 1;
+            self.index[l.d(p)] = self.next();
+            self.index[l.sigma(p)] = self.next();
+            let bounds = [l.row_dbox(p, false), l.row_dbox(p, true), l.row_sigma(p)];
+            let obstacles = (0..l.k).map(|i| l.row_obs(p, i));
+            for row in bounds.into_iter().chain(obstacles) {
+                self.push_row_if(active(row), row);
             }
-            let row = l.row_dbox(h + 1, true);
-            if active(row) {
-                rows[count] = (row, self.next());
-                count += 1;
-            }
-            for &(row, r) in &rows[..count] {
+            let tied = self.rows.iter().filter(|&&(row, _)| row >= l.row_obs(p, 0));
+            self.kinks += tied.count().saturating_sub(2);
+            for n in 0..self.rows.len() {
+                let (row, r) = self.rows[n];
+                if row == l.row_dbox(p, false) {
+                    self.dmax_rows.push(r);
+                } else if row == l.row_dbox(p, true) {
+                    self.dmin_rows.push(r);
+                }
                 self.add(r, r, -DELTA);
                 self.constraint_row(mpc, h, row, r);
             }
-            self.hessian_block(mpc, h + 1);
+            self.hessian_block(mpc, p);
+        }
+        self.used = self.size * self.capacity;
+    }
+
+    /// Numbers `row` as a multiplier of the current step when it is active.
+    fn push_row_if(&mut self, active: bool, row: usize) {
+        if active {
+            let r = self.next();
+            self.rows.push((row, r));
         }
     }
 
@@ -323,35 +372,43 @@ impl Sensitivity {
                 }
             }
         }
-        if row == l.row_dbox(h + 1, false) {
-            put(self, l.d(h + 1), 1.0);
-        } else if row == l.row_dbox(h + 1, true) {
-            put(self, l.d(h + 1), -1.0);
+        let p = h + 1;
+        if row == l.row_dbox(p, false) {
+            put(self, l.d(p), 1.0);
+        } else if row == l.row_dbox(p, true) {
+            put(self, l.d(p), -1.0);
+            put(self, l.sigma(p), -1.0);
+        } else if row == l.row_sigma(p) {
+            put(self, l.sigma(p), -1.0);
+        } else if row >= l.row_obs(p, 0) {
+            let i = row - l.row_obs(p, 0);
+            put(self, l.d(p), 1.0);
+            for j in 0..3 {
+                put(
+                    self,
+                    l.s(p, j),
+                    v.a[v.slots.obs_grad[((p - 1) * l.k + i) * 3 + j]],
+                );
+            }
         }
     }
 
-    /// Diagonal of P for u_{p−1}, s_p, d_p, plus ρ·aaᵀ for each active obstacle row of pose p.
+    /// Diagonal of P for u_{p−1}, s_p, d_p and σ_p (P is diagonal).
     fn hessian_block(&mut self, mpc: &Mpc, p: usize) {
         let v = mpc.internals();
         let l = v.layout;
-        let vars = [l.s(p, 0), l.s(p, 1), l.s(p, 2), l.d(p)];
-        for var in vars.into_iter().chain([l.u(p - 1, V), l.u(p - 1, STEER)]) {
+        let vars = [
+            l.s(p, 0),
+            l.s(p, 1),
+            l.s(p, 2),
+            l.d(p),
+            l.sigma(p),
+            l.u(p - 1, V),
+            l.u(p - 1, STEER),
+        ];
+        for var in vars {
             let i = self.index[var];
             self.add(i, i, v.p[var]);
-        }
-        for i in 0..l.k {
-            let row = l.row_obs(p, i);
-            if v.z[row] <= v.s[row] {
-                continue;
-            }
-            let slot = |j: usize| v.slots.obs_grad[((p - 1) * l.k + i) * 3 + j];
-            let coef = [v.a[slot(0)], v.a[slot(1)], v.a[slot(2)], 1.0];
-            for (a, &va) in vars.iter().zip(&coef) {
-                for (b, &vb) in vars.iter().zip(&coef) {
-                    let (ia, ib) = (self.index[*a], self.index[*b]);
-                    self.add(ia, ib, v.params.rho * va * vb);
-                }
-            }
         }
     }
 
@@ -405,7 +462,9 @@ impl Sensitivity {
             g.p_v += dx[self.index[var]] * 2.0 * (x[var] - r.v);
             g.eta -= dx[self.index[l.d(h + 1)]];
         }
+        // b of the d_max row is +d_max, of the d_min row −d_min.
         g.d_max = -self.dmax_rows.iter().map(|&r| dx[r]).sum::<f64>();
+        g.d_min = self.dmin_rows.iter().map(|&r| dx[r]).sum::<f64>();
         g
     }
 }

@@ -77,7 +77,7 @@ impl Drive {
         Drive {
             tracker: PathTracker::new(&path).expect("straight path"),
             sensor: Sensor::new(params.max_points, 10.0),
-            reference: vec![RefPoint::default(); params.horizon],
+            reference: vec![RefPoint::default(); mpc.reference_capacity()],
             robot,
             mpc,
             world,

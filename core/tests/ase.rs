@@ -237,6 +237,9 @@ fn ad_descends_on_the_real_loss_as_the_gradient_predicts() {
         assert_eq!(epoch.kind, EpochKind::Ad);
         ase.record(Outcome::Failed(failure.kind)).unwrap();
         // Re-solved at the same tick with the new P (finite difference along the step).
+        // Where the solution sits on a kink (tied nearest points at the stall), the gradient
+        // is one of the one-sided values: first order still, less exactly.
+        let tolerance = if sens.kinks() == 0 { 0.1 } else { 0.3 };
         let now = ase.evaluate(&mut mpc, &mut sens, s.goal).unwrap();
         let g = previous.at.grad;
         let step = [
@@ -247,14 +250,16 @@ fn ad_descends_on_the_real_loss_as_the_gradient_predicts() {
         let predicted = g.q_s * step[0] + g.p_v * step[1] + g.eta * step[2];
         let actual = now.at.loss - previous.at.loss;
         eprintln!(
-            "L {:.6} -> {:.6}: change {actual:.3e}, predicted {predicted:.3e}",
-            previous.at.loss, now.at.loss
+            "L {:.6} -> {:.6}: change {actual:.3e}, predicted {predicted:.3e}, {} kinks",
+            previous.at.loss,
+            now.at.loss,
+            sens.kinks()
         );
         // The line search saw this very loss on this tick.
         assert!((now.at.loss - previous.descent.loss).abs() <= 1e-9 * now.at.loss.abs().max(1.0));
         assert!(actual < 0.0, "not a descent: {actual}");
         assert!(
-            (actual - predicted).abs() <= 0.1 * predicted.abs(),
+            (actual - predicted).abs() <= tolerance * predicted.abs(),
             "{actual} vs {predicted}"
         );
         previous = now;

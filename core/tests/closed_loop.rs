@@ -4,8 +4,11 @@
 //! obstacles but leave the footprint, the kinematics and the clearance to the MPC.
 
 mod common;
+#[path = "support/xorshift.rs"]
+mod xorshift;
 
 use common::*;
+use xorshift::XorShift;
 
 #[test]
 fn hunter_corridor_with_staggered_boxes() {
@@ -110,17 +113,11 @@ fn drives_past(name: &str, text: &str) {
     assert_eq!(summary.failed_ticks, 0, "{name}: {summary:?}");
 }
 
-// Known failure: the MPC stops 0.1–0.2 m short of the obstacle instead of steering round it.
-// The K nearest points are on the face ahead, whose linearised distance grows only with
-// forward retreat, not with a sideways move (the box corner lies within the footprint's
-// width), so the QP sees no gain from leaving the path and q_s holds it on the path.
-// Measured: with q_s = 0.1 (not a fix: it loosens tracking everywhere) the 0.1 m overlaps and
-// the post field pass, the 0.3 m Hunter overlap still stalls; d_min = 0, eta = 0, p_v = 0.1
-// or bk = 0.01 do not free the box overlaps, and neither does an exact (l1) clearance penalty.
+// The reference runs into the obstacle: the MPC's detour (core/src/mpc/detour.rs) must take
+// it round on the side with room, and the clearance constraint keep the footprint off it.
 macro_rules! overlap_scene {
     ($($test:ident => $file:literal,)*) => {$(
         #[test]
-        #[ignore = "MPC stalls before an obstacle on its reference path (see above)"]
         fn $test() {
             drives_past($file, include_str!(concat!("../scenes/", $file)));
         }
@@ -136,4 +133,107 @@ overlap_scene! {
     diff_drive_passes_a_box_0_3_m_into_its_path => "overlap_diff_30.json",
     hunter_slaloms_through_posts_on_its_path => "slalom_hunter.json",
     diff_drive_crosses_a_field_of_thin_posts => "post_field_diff.json",
+}
+
+/// Random overlap scenes: a straight reference in a random direction, a box or a round post
+/// of random size reaching 2–30 cm into the footprint swept along it from a random side, and a
+/// wall on the other side leaving a gap 0.3–1.2 m wider than the robot (at least 0.15 m each
+/// side, d_min = 0.1 m). Returns the lines of the scenes passed untouched and of those not.
+fn random_overlaps(seed: u64, count: usize) -> (Vec<String>, Vec<String>) {
+    let mut rng = XorShift(seed);
+    let (mut passed, mut failed) = (Vec::new(), Vec::new());
+    for n in 0..count {
+        let (robot, name) = if n % 2 == 0 {
+            (hunter(), "hunter")
+        } else {
+            (diff_drive(), "diff")
+        };
+        let half = 0.5 * width(&robot);
+        let side = if rng.below(2) == 0 { 1.0 } else { -1.0 };
+        let depth = rng.uniform(0.02, 0.3);
+        let x0 = rng.uniform(3.5, 7.0);
+        let edge = side * (half - depth);
+        let mut w = World::default();
+        let kind = if rng.below(2) == 0 {
+            let (along, across) = (rng.uniform(0.3, 1.5), rng.uniform(0.3, 1.0));
+            let far = edge + side * across;
+            w.rect((x0, edge.min(far)), (x0 + along, edge.max(far)));
+            format!("box {along:.2}×{across:.2}")
+        } else {
+            let r = rng.uniform(0.05, 0.3);
+            post(&mut w, (x0, edge + side * r), r);
+            format!("post r {r:.2}")
+        };
+        let gap = 2.0 * half + rng.uniform(0.3, 1.2);
+        let wall_y = edge - side * gap;
+        w.wall((-2.0, wall_y), (14.0, wall_y));
+        let heading = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
+        let w = rotated(&w, heading);
+        let end = (12.0 * heading.cos(), 12.0 * heading.sin());
+        let s = scenario(
+            robot,
+            &w,
+            &[(0.0, 0.0), end],
+            (0.0, 0.0, heading),
+            (end.0, end.1, heading),
+        );
+        let line =
+            format!("#{n} {name} {kind} {depth:.2} m in, gap {gap:.2} m, heading {heading:.2}");
+        match std::panic::catch_unwind(|| assert_drives(&s, &w)) {
+            Ok(summary) if summary.failed_ticks == 0 => passed.push(format!(
+                "{line}: {} steps, clearance {:.3} m",
+                summary.steps, summary.min_clearance
+            )),
+            Ok(summary) => failed.push(format!("{line}: {summary:?}")),
+            Err(_) => failed.push(line),
+        }
+    }
+    eprintln!(
+        "passed:\n{}\nfailed:\n{}",
+        passed.join("\n"),
+        failed.join("\n")
+    );
+    (passed, failed)
+}
+
+/// The split the detour's constants were chosen on: every scene is passed.
+#[test]
+fn random_overlaps_tuning_split_are_all_passed() {
+    let (_, failed) = random_overlaps(0x1234_5678_9abc, 24);
+    assert!(failed.is_empty(), "{failed:#?}");
+}
+
+/// A split no constant was chosen on (run once the detour was final): 23 of 24 were passed
+/// then (a diff-drive robot in a gap 0.33 m wider than itself stopped); fewer than 22 means
+/// the detour got worse.
+#[test]
+fn random_overlaps_held_out_split_are_nearly_all_passed() {
+    let (passed, failed) = random_overlaps(0x0dd_ba11_2026, 24);
+    assert!(passed.len() >= 22, "{failed:#?}");
+}
+
+/// Width of the robot's footprint [m].
+fn width(robot: &serp_core::mpc::RobotModel) -> f64 {
+    let ys = robot.footprint.vertices().iter().map(|v| v.y);
+    ys.clone().fold(f64::MIN, f64::max) - ys.fold(f64::MAX, f64::min)
+}
+
+/// Adds the outline of a round post, points 5 cm apart.
+fn post(w: &mut World, centre: (f64, f64), r: f64) {
+    let n = ((std::f64::consts::TAU * r / 0.05).ceil() as usize).max(8);
+    for i in 0..n {
+        let a = std::f64::consts::TAU * i as f64 / n as f64;
+        w.points.push(nalgebra::Vector2::new(
+            centre.0 + r * a.cos(),
+            centre.1 + r * a.sin(),
+        ));
+    }
+}
+
+/// `w` turned by `angle` [rad] about the origin.
+fn rotated(w: &World, angle: f64) -> World {
+    let rotation = nalgebra::Rotation2::new(angle);
+    World {
+        points: w.points.iter().map(|p| rotation * p).collect(),
+    }
 }

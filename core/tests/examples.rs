@@ -142,7 +142,7 @@ fn gradient(args: &[&str]) -> Map<String, Value> {
     assert_eq!(keys(&top), ["grad", "loss"]);
     finite(&top["loss"], "loss");
     let grad = object(&top["grad"], "grad");
-    assert_eq!(keys(grad), ["d_max", "eta", "p_v", "q_s"]);
+    assert_eq!(keys(grad), ["d_max", "d_min", "eta", "p_v", "q_s"]);
     for (key, value) in grad {
         finite(value, key);
     }

@@ -49,7 +49,25 @@ fn cases() -> Vec<Case> {
     low_dmax.d_max = 0.6;
     let mut near_eta = tight(PlannerParams::default());
     near_eta.eta = 2.0;
+    let mut weak_eta = tight(PlannerParams::default());
+    weak_eta.eta = 0.01;
+    let post = World {
+        points: vec![Vector2::new(2.6, 0.45)],
+    };
     vec![
+        Case {
+            // A thin post 0.0775 m from the footprint's side when on the reference: the
+            // clearance constraint holds the robot d_min = 0.1 m from it (one point binds,
+            // σ = 0), against the pull of the reference.
+            name: "held at d_min beside a post",
+            robot: hunter(),
+            world: post,
+            path: vec![(0.0, 0.0), (10.0, 0.0)],
+            pose: Pose::new(2.0, 0.0, 0.0),
+            last: Control { v: 1.0, steer: 0.0 },
+            goal: Pose::new(10.0, 0.0, 0.0),
+            params: weak_eta,
+        },
         Case {
             name: "open field, clearance capped by d_max",
             robot: hunter(),
@@ -144,7 +162,7 @@ fn finite_difference(mpc: &mut Mpc, id: ParamId, goal: Pose) -> f64 {
 
 #[test]
 fn analytic_gradient_matches_central_differences() {
-    let mut active_dmax = 0;
+    let (mut active_dmax, mut active_dmin, mut smooth) = (0, 0, 0);
     for case in cases() {
         let mut mpc = solve_once(&case);
         let mut sens = Sensitivity::new(&mpc);
@@ -153,11 +171,19 @@ fn analytic_gradient_matches_central_differences() {
             .unwrap();
         let direct = sensitivity::loss(&mpc, &LossWeights::default(), case.goal).unwrap();
         assert!((lg.loss - direct).abs() < 1e-12);
+        eprintln!("{}: {} kinks", case.name, sens.kinks());
+        if sens.kinks() > 0 {
+            // Not differentiable there: the check below would compare two different
+            // one-sided limits. The cases are built to avoid it; count what is checked.
+            continue;
+        }
+        smooth += 1;
         let analytic = [
             (ParamId::QS, lg.grad.q_s),
             (ParamId::PV, lg.grad.p_v),
             (ParamId::Eta, lg.grad.eta),
             (ParamId::DMax, lg.grad.d_max),
+            (ParamId::DMin, lg.grad.d_min),
         ];
         for (id, g) in analytic {
             let fd = finite_difference(&mut mpc, id, case.goal);
@@ -171,8 +197,11 @@ fn analytic_gradient_matches_central_differences() {
             );
         }
         active_dmax += (lg.grad.d_max != 0.0) as usize;
+        active_dmin += (lg.grad.d_min.abs() > 1e-6) as usize;
     }
+    assert!(smooth >= 5, "only {smooth} cases at a smooth point");
     assert!(active_dmax >= 1, "no case exercises the d_max bound");
+    assert!(active_dmin >= 1, "no case exercises the d_min constraint");
 }
 
 #[test]

@@ -55,14 +55,22 @@ fn bad_input_is_refused_with_a_stop_command() {
     let e = mpc.step(&input(&r, &bad_points)).unwrap_err();
     assert_eq!(e.kind, StepErrorKind::NonFiniteInput("obstacle point"));
 
-    let short = reference(9);
-    let e = mpc.step(&input(&short, &wall)).unwrap_err();
-    assert_eq!(
-        e.kind,
-        StepErrorKind::ReferenceLength {
-            given: 9,
-            expected: 10
-        }
+    for given in [9, 31] {
+        let wrong = reference(given);
+        let e = mpc.step(&input(&wrong, &wall)).unwrap_err();
+        assert_eq!(
+            e.kind,
+            StepErrorKind::ReferenceLength {
+                given,
+                expected: 10,
+                most: 30
+            }
+        );
+    }
+    let longest = reference(30);
+    assert!(
+        mpc.step(&input(&longest, &wall)).is_ok(),
+        "look-ahead accepted"
     );
 
     let crowd = vec![Vector2::new(3.0, 3.0); 257];

@@ -138,7 +138,7 @@ impl<B: Base> ControlLoop<B> {
         let nav = shared.nav.subscribe();
         let feedback = base.feedback();
         Ok(ControlLoop {
-            reference: vec![RefPoint::default(); params.horizon],
+            reference: vec![RefPoint::default(); mpc.reference_capacity()],
             world: Vec::with_capacity(MAX_POINTS),
             sensor: Sensor::new(params.max_points, perception.range),
             params_version: shared.params.version(),

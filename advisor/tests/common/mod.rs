@@ -98,6 +98,7 @@ impl Situation {
                     p_v: 1.8,
                     eta: -0.5,
                     d_max: -3.1,
+                    d_min: 0.0,
                 },
             },
             step_max: 2.0,
@@ -113,6 +114,7 @@ fn ad_epoch(k: usize, loss: f64, [q_s, p_v, eta]: [f64; 3]) -> EpochRecord {
         p_v: 1.9,
         eta: -0.4,
         d_max: -3.0,
+        d_min: 0.0,
     };
     EpochRecord {
         k,

@@ -200,7 +200,7 @@ pub fn failing_tick(s: &Scenario, failure: &Failure) -> Result<Mpc, EpisodeError
 pub fn solved_tick(s: &Scenario, pose: Pose, last_control: Control) -> Result<Mpc, EpisodeError> {
     let mut mpc = Mpc::new(s.robot.clone(), s.params).map_err(EpisodeError::Config)?;
     let mut tracker = PathTracker::new(&s.path).map_err(EpisodeError::Path)?;
-    let mut reference = vec![RefPoint::default(); s.params.horizon];
+    let mut reference = vec![RefPoint::default(); mpc.reference_capacity()];
     let decel = 0.5 * s.robot.max_accel;
     tracker.reference(pose, s.ref_speed, decel, s.params.dt, &mut reference);
     let mut sensor = Sensor::new(s.params.max_points, s.sensing_range);

@@ -702,6 +702,7 @@ mod tests {
                 p_v: 2.0 * b,
                 eta: 2.0 * c,
                 d_max: 0.0,
+                d_min: 0.0,
             },
         }
     }
@@ -831,6 +832,7 @@ mod tests {
             p_v: -1e9,
             eta: 0.0,
             d_max: -5.0,
+            d_min: 0.0,
         };
         let first = accepted(&p, g, &AseSettings::default()).params;
         assert!((first.p_v - 0.4f64.exp()).abs() < 1e-12, "relative step");
@@ -858,6 +860,7 @@ mod tests {
             p_v: -1e6,
             eta: -1e6,
             d_max: 0.0,
+            d_min: 0.0,
         };
         let wide = AseSettings {
             lr: 1.0,

@@ -2,11 +2,12 @@
 //! and where each changing coefficient sits in the CSC value arrays.
 //!
 //! Variables are grouped by stage h = 0..T−1: `[v_h, δ_h, x_{h+1}, y_{h+1}, θ_{h+1}, d_{h+1},
-//! e_{h+1,1..K}]`, so stage h holds the control applied at step h and the state, claimed
-//! clearance and penalty slacks of the pose it leads to. Rows follow clarabel's `Ax + s = b`:
-//! 3T dynamics equalities (zero cone), then the nonnegative cone: control bounds (4T), rate
-//! limits (4T), clearance bounds (2T) and one obstacle row per (step, point) (TK). The sparsity
-//! never changes, so one solver is built once and updated in place.
+//! σ_{h+1}]`, so stage h holds the control applied at step h and the state, clearance and
+//! clearance shortfall (the exact-penalty slack) of the pose it leads to. Rows follow
+//! clarabel's `Ax + s = b`: 3T dynamics equalities (zero cone), then the nonnegative cone:
+//! control bounds (4T), rate limits (4T), clearance bounds (2T), slack signs (T) and one
+//! obstacle row per (step, point) (TK). The sparsity never changes, so one solver is built
+//! once and updated in place.
 
 use clarabel::algebra::CscMatrix;
 
@@ -27,7 +28,7 @@ pub const STEER: usize = 1;
 impl Layout {
     /// Variables per stage.
     pub fn stage(&self) -> usize {
-        6 + self.k
+        7
     }
     /// Number of variables n.
     pub fn n(&self) -> usize {
@@ -39,7 +40,7 @@ impl Layout {
     }
     /// Number of rows m.
     pub fn m(&self) -> usize {
-        13 * self.t + self.t * self.k
+        14 * self.t + self.t * self.k
     }
     /// Control component `c` applied at step h (0..T).
     pub fn u(&self, h: usize, c: usize) -> usize {
@@ -53,9 +54,9 @@ impl Layout {
     pub fn d(&self, h: usize) -> usize {
         (h - 1) * self.stage() + 5
     }
-    /// Penalty slack of point i at pose h (1..=T).
-    pub fn e(&self, h: usize, i: usize) -> usize {
-        (h - 1) * self.stage() + 6 + i
+    /// Clearance shortfall σ_h of pose h (1..=T): how far the clearance d_h is below d_min.
+    pub fn sigma(&self, h: usize) -> usize {
+        (h - 1) * self.stage() + 6
     }
     /// Dynamics row of state component j reached by step h (0..T).
     pub fn row_dyn(&self, h: usize, j: usize) -> usize {
@@ -69,13 +70,18 @@ impl Layout {
     pub fn row_rate(&self, h: usize, c: usize, neg: bool) -> usize {
         self.m_eq() + 4 * self.t + 4 * h + 2 * c + neg as usize
     }
-    /// Clearance row of pose h: `d_h ≤ d_max`, or with `neg` `−d_h ≤ −d_min`.
+    /// Clearance row of pose h: `d_h ≤ d_max`, or with `neg` `−d_h − σ_h ≤ −d_min`.
     pub fn row_dbox(&self, h: usize, neg: bool) -> usize {
         self.m_eq() + 8 * self.t + 2 * (h - 1) + neg as usize
     }
-    /// Obstacle row of point i at pose h: `d_h − gᵀs_h − e_{h,i} ≤ sd − gᵀs̄_h`.
+    /// Sign row of the shortfall of pose h: `−σ_h ≤ 0`.
+    pub fn row_sigma(&self, h: usize) -> usize {
+        self.m_eq() + 10 * self.t + h - 1
+    }
+    /// Obstacle row of point i at pose h: `d_h − gᵀs_h ≤ sd − gᵀs̄_h` (the clearance is at
+    /// most the linearised distance of every point chosen for the step).
     pub fn row_obs(&self, h: usize, i: usize) -> usize {
-        self.m_eq() + 10 * self.t + (h - 1) * self.k + i
+        self.m_eq() + 11 * self.t + (h - 1) * self.k + i
     }
 }
 
@@ -123,13 +129,14 @@ pub fn constraint_matrix(l: &Layout) -> (CscMatrix<f64>, Slots) {
         let p = h + 1;
         tri.push(l.row_dbox(p, false), l.d(p), 1.0);
         tri.push(l.row_dbox(p, true), l.d(p), -1.0);
+        tri.push(l.row_dbox(p, true), l.sigma(p), -1.0);
+        tri.push(l.row_sigma(p), l.sigma(p), -1.0);
         for i in 0..l.k {
             let row = l.row_obs(p, i);
             tri.push(row, l.d(p), 1.0);
             for j in 0..3 {
                 obs_grad.push(tri.push(row, l.s(p, j), -0.5));
             }
-            tri.push(row, l.e(p, i), -1.0);
         }
     }
     let (a, position) = tri.into_csc(l.m(), l.n());
@@ -195,7 +202,7 @@ mod tests {
             let p = h + 1;
             (0..3).for_each(|j| vars[l.s(p, j)] += 1);
             vars[l.d(p)] += 1;
-            (0..l.k).for_each(|i| vars[l.e(p, i)] += 1);
+            vars[l.sigma(p)] += 1;
         }
         assert!(vars.iter().all(|&c| c == 1));
         let mut rows = vec![0; l.m()];
@@ -209,6 +216,7 @@ mod tests {
             }
             rows[l.row_dbox(h + 1, false)] += 1;
             rows[l.row_dbox(h + 1, true)] += 1;
+            rows[l.row_sigma(h + 1)] += 1;
             (0..l.k).for_each(|i| rows[l.row_obs(h + 1, i)] += 1);
         }
         assert!(rows.iter().all(|&c| c == 1));

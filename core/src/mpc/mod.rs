@@ -5,17 +5,26 @@
 //! ```text
 //! min  Σ_h q_s‖s_h − s*_h‖² + p_v(v_h − v*_h)² − η d_h            (paper's F(A|P), linear weights)
 //!      + bk/2 (‖s − s̄‖² + ‖u − ū‖² + ‖d − d̄‖²)                    (proximal term)
-//!      + ρ/2 Σ_h Σ_i e_{h,i}²,   e_{h,i} ≥ d_h − dist_{h,i}(s_h)     (clearance penalty)
+//!      + ρ Σ_h σ_h                                                (exact penalty on the shortfall)
 //! s.t. s_{h+1} = A_h s_h + B_h u_h + c_h,  s_0 = current pose
-//!      |v| ≤ v_max, |δ| ≤ δ_max, |Δv| ≤ a_max·dt, |Δδ| ≤ δ̇_max·dt, d_min ≤ d_h ≤ d_max
+//!      d_h ≤ dist_{h,i}(s_h) for the K points i chosen for step h  (clearance constraint)
+//!      d_h ≥ d_min − σ_h,  σ_h ≥ 0,  d_h ≤ d_max
+//!      |v| ≤ v_max, |δ| ≤ δ_max, |Δv| ≤ a_max·dt, |Δδ| ≤ δ̇_max·dt
 //! ```
 //!
 //! linearised around the previous pass (first pass: the previous tick's plan shifted one step,
 //! rolled out on the exact model). `dist_{h,i}` is the exact signed distance from obstacle point
 //! i to the footprint, linearised in the pose; only the K nearest points of each step enter.
-//! Since `e ≥ d − dist` is the only constraint on `e`, the optimum is `e = max(0, d − dist)`:
-//! the penalty is NeuPAN's `ρ/2·max(0, d − dist)²` without separate `e ≥ 0` rows.
+//!
+//! The clearance d_h is thus at most the smallest distance of step h, and the reward −η d_h
+//! pushes the robot away from its nearest obstacle (up to d_max). The footprint must keep
+//! d_min clear: that is a constraint, made soft by the shortfall σ_h so the QP stays feasible
+//! when nothing can keep it (the robot already stands closer). Its penalty is linear (ℓ1),
+//! hence exact: for ρ above the constraint's multiplier the solution has σ = 0 whenever a
+//! plan keeping d_min exists, unlike a quadratic penalty, which always trades some
+//! penetration against tracking. [`Plan::shortfall`] reports σ.
 
+mod detour;
 pub mod layout;
 mod obstacles;
 
@@ -32,6 +41,9 @@ use std::fmt;
 
 /// Right-hand side of an obstacle row with no point behind it [m]: never active.
 const FAR: f64 = 100.0;
+/// The reference window accepted, in horizons: the horizon and twice as much look-ahead, in
+/// which a detour round an obstacle on the reference can start early (see [`detour`]).
+const WINDOW_HORIZONS: usize = 3;
 
 /// What the MPC needs to know about the vehicle.
 #[derive(Clone, Debug, PartialEq)]
@@ -108,7 +120,9 @@ pub struct StepInput<'a> {
     pub pose: Pose,
     /// Control applied since the last tick (for the rate limits).
     pub last_control: Control,
-    /// T reference samples, h = 0..T.
+    /// Reference samples: the first T are the horizon's (h = 0..T); up to
+    /// [`Mpc::reference_capacity`] may be given, the rest being look-ahead in which a detour
+    /// round an obstacle on the reference starts early (it is only checked, not tracked).
     pub reference: &'a [RefPoint],
     /// Obstacle points in the world frame [m], at most `max_points`.
     pub obstacles: &'a [Vector2<f64>],
@@ -123,8 +137,15 @@ pub struct Plan {
     pub states: Vec<Pose>,
     /// Planned controls u_0..u_{T−1}.
     pub controls: Vec<Control>,
-    /// Clearance variables d_1..d_T [m].
+    /// Clearance variables d_1..d_T [m]: the smallest linearised distance of each step,
+    /// capped at d_max.
     pub clearance: Vec<f64>,
+    /// Clearance shortfall σ_1..σ_T [m]: how far each step's clearance is below d_min
+    /// (0 when the clearance constraint holds).
+    pub shortfall: Vec<f64>,
+    /// Largest lateral offset of the reference's detour round an obstacle on it [m], + to the
+    /// left of the reference heading; 0 when the reference was clear and tracked as given.
+    pub detour: f64,
     /// Interior-point iterations summed over the passes.
     pub iterations: u32,
     /// QP solves made (1..=relin_passes; fewer when the passes converged early).
@@ -138,8 +159,12 @@ pub enum StepErrorKind {
     NonFiniteInput(&'static str),
     /// More obstacle points than `max_points`.
     TooManyPoints { given: usize, max: usize },
-    /// The reference does not have T samples.
-    ReferenceLength { given: usize, expected: usize },
+    /// The reference has fewer than T samples or more than the window holds.
+    ReferenceLength {
+        given: usize,
+        expected: usize,
+        most: usize,
+    },
     /// clarabel did not reach `Solved` (inaccurate, iteration cap, numerical trouble).
     Solver { status: SolverStatus, pass: usize },
     /// The solver reported success but returned a non-finite value.
@@ -166,9 +191,14 @@ impl fmt::Display for StepError {
             StepErrorKind::TooManyPoints { given, max } => {
                 write!(f, "{given} obstacle points given, at most {max} allowed")
             }
-            StepErrorKind::ReferenceLength { given, expected } => {
-                write!(f, "reference has {given} samples, horizon needs {expected}")
-            }
+            StepErrorKind::ReferenceLength {
+                given,
+                expected,
+                most,
+            } => write!(
+                f,
+                "reference has {given} samples, the horizon needs {expected} and at most {most} are accepted"
+            ),
             StepErrorKind::Solver { status, pass } => {
                 write!(f, "QP solve failed in pass {pass}: {status:?}")
             }
@@ -235,6 +265,8 @@ pub struct Mpc {
     data: QpData,
     lin: Linearisation,
     near: Vec<NearPoint>,
+    detour: detour::Detour,
+    window: Vec<RefPoint>,
     reference: Vec<RefPoint>,
     start: Pose,
     last_control: Control,
@@ -272,6 +304,8 @@ impl Mpc {
                 clearance: vec![0.0; t],
             },
             near: vec![NearPoint::default(); t * layout.k],
+            detour: detour::Detour::new(WINDOW_HORIZONS * t),
+            window: Vec::with_capacity(WINDOW_HORIZONS * t),
             reference: vec![RefPoint::default(); t],
             start: Pose::default(),
             last_control: Control::default(),
@@ -280,6 +314,8 @@ impl Mpc {
                 states: vec![Pose::default(); t + 1],
                 controls: vec![Control::default(); t],
                 clearance: vec![0.0; t],
+                shortfall: vec![0.0; t],
+                detour: 0.0,
                 iterations: 0,
                 passes: 0,
             },
@@ -303,6 +339,11 @@ impl Mpc {
     /// The last plan (valid after a successful [`Mpc::step`]).
     pub fn plan(&self) -> &Plan {
         &self.plan
+    }
+
+    /// Most reference samples a tick accepts: the horizon T and 2T of look-ahead.
+    pub fn reference_capacity(&self) -> usize {
+        WINDOW_HORIZONS * self.layout.t
     }
 
     /// The QP layout (for sensitivity analysis and tests).
@@ -336,6 +377,7 @@ impl Mpc {
     /// Forgets the previous plan: the next tick starts from a fresh linearisation.
     pub fn reset(&mut self) {
         self.solved = false;
+        self.detour.reset();
     }
 
     /// Runs one tick: up to `relin_passes` QP solves, each linearised around the previous one
@@ -347,7 +389,15 @@ impl Mpc {
         self.check_input(input).map_err(fail)?;
         self.start = input.pose;
         self.last_control = self.clamp(input.last_control);
-        self.store_reference(input.reference);
+        self.window.clear();
+        self.window.extend_from_slice(input.reference);
+        let offset = self.detour.apply(
+            &self.robot.footprint,
+            &mut self.window,
+            input.obstacles,
+            self.params.d_min,
+        );
+        self.store_reference();
         self.initial_linearisation();
         self.solved = false;
         for pass in 0..self.params.relin_passes {
@@ -363,6 +413,7 @@ impl Mpc {
             self.solve(pass).map_err(fail)?;
         }
         self.solved = true;
+        self.plan.detour = offset;
         Ok(&self.plan)
     }
 
@@ -388,11 +439,12 @@ impl Mpc {
     }
 
     fn check_input(&self, input: &StepInput) -> Result<(), StepErrorKind> {
-        let t = self.layout.t;
-        if input.reference.len() != t {
+        let (t, most) = (self.layout.t, self.reference_capacity());
+        if !(t..=most).contains(&input.reference.len()) {
             return Err(StepErrorKind::ReferenceLength {
                 given: input.reference.len(),
                 expected: t,
+                most,
             });
         }
         if input.obstacles.len() > self.params.max_points {
@@ -425,11 +477,12 @@ impl Mpc {
         Ok(())
     }
 
-    /// Copies the reference, unwrapping headings so each is within π of its predecessor
-    /// (starting from the current heading): the quadratic cost must not see a 2π jump.
-    fn store_reference(&mut self, reference: &[RefPoint]) {
+    /// Copies the horizon's part of the window, unwrapping headings so each is within π of
+    /// its predecessor (starting from the current heading): the quadratic cost must not see a
+    /// 2π jump.
+    fn store_reference(&mut self) {
         let mut previous = self.start.theta;
-        for (dst, src) in self.reference.iter_mut().zip(reference) {
+        for (dst, src) in self.reference.iter_mut().zip(&self.window) {
             *dst = *src;
             dst.pose.theta = previous + wrap_angle(src.pose.theta - previous);
             previous = dst.pose.theta;
@@ -547,7 +600,7 @@ impl Mpc {
         }
     }
 
-    /// P and q: tracking weights, clearance reward, proximal term, penalty.
+    /// P and q: tracking weights, clearance reward, proximal term, exact penalty.
     fn write_cost(&mut self) {
         let (l, pr) = (&self.layout, &self.params);
         let (p, q) = (&mut self.data.p, &mut self.data.q);
@@ -564,10 +617,8 @@ impl Mpc {
             }
             p[l.d(h + 1)] = pr.bk;
             q[l.d(h + 1)] = -pr.eta - pr.bk * self.lin.clearance[h];
-            for i in 0..l.k {
-                p[l.e(h + 1, i)] = pr.rho;
-                q[l.e(h + 1, i)] = 0.0;
-            }
+            p[l.sigma(h + 1)] = 0.0;
+            q[l.sigma(h + 1)] = pr.rho;
         }
     }
 
@@ -638,6 +689,7 @@ impl Mpc {
             };
             plan.states[h + 1] = Pose::new(x[l.s(h + 1, 0)], x[l.s(h + 1, 1)], x[l.s(h + 1, 2)]);
             plan.clearance[h] = x[l.d(h + 1)];
+            plan.shortfall[h] = x[l.sigma(h + 1)].max(0.0);
         }
         plan.control = Control {
             v: plan.controls[0]
@@ -661,7 +713,6 @@ impl Mpc {
         Internals {
             layout: &self.layout,
             slots: &self.slots,
-            params: &self.params,
             p: &self.data.p,
             a: &self.data.a,
             x: &self.solver.solution.x,
@@ -677,7 +728,6 @@ impl Mpc {
 pub(crate) struct Internals<'a> {
     pub layout: &'a Layout,
     pub slots: &'a Slots,
-    pub params: &'a PlannerParams,
     pub p: &'a [f64],
     pub a: &'a [f64],
     pub x: &'a [f64],
@@ -715,12 +765,7 @@ fn build_solver(
     };
     set_tolerance(&mut settings, params.tolerance);
     let n = l.n();
-    let mut p = layout::cost_matrix(n);
-    for h in 0..l.t {
-        for i in 0..l.k {
-            p.nzval[l.e(h + 1, i)] = params.rho;
-        }
-    }
+    let p = layout::cost_matrix(n);
     let mut b = vec![1.0; l.m()];
     for h in 0..l.t {
         for i in 0..l.k {
