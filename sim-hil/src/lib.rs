@@ -4,7 +4,7 @@
 //! acceleration, steering and steering-rate limits, integrated on the exact arc.
 //! [`firmware`] is the AgileX base firmware behind the CAN bus: standby until asked for CAN
 //! control, the 500 ms command watchdog, E-stop and RC takeover, feedback at its periods.
-//! [`world`] is the 2-D world it drives in (walls, doors, boxes, tagged objects) with ray
+//! [`world`] is the 2-D world it drives in (walls, doors, boxes, posts, tagged objects) with ray
 //! casting, clearance, footprint collision and object visibility; [`lidar`] scans that
 //! world with seeded noise; [`scenario`] reads a TOML scenario (vehicle, start, lidar,
 //! world, timed events) and replays its events. [`ardupilot`] is ArduPilot Rover behind a

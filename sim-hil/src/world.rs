@@ -1,9 +1,9 @@
-//! The simulated 2-D world: walls, doors, boxes and tagged objects, with the geometric
-//! queries the sensors and the collision check need.
+//! The simulated 2-D world: walls, doors, boxes, round posts and tagged objects, with the
+//! geometric queries the sensors and the collision check need.
 //!
 //! Everything is in the world frame, metres and radians. The world is stored twice: as the
-//! elements it was built from ([`Segment`] walls, [`Door`]s, [`BoxObstacle`]s, [`Object`]s)
-//! and as a flat cache of the solid segments and circles that block rays. Every operation
+//! elements it was built from ([`Segment`] walls, [`Door`]s, [`BoxObstacle`]s, [`Post`]s,
+//! [`Object`]s) and as a flat cache of the solid segments and circles that block rays. Every operation
 //! that changes the world (adding an element, a scripted event) rebuilds the cache; the
 //! queries ([`World::ray_cast`], [`World::clearance`], [`World::collides`],
 //! [`World::visible_objects`]) only read it and never allocate.
@@ -13,6 +13,7 @@
 //! | element | lidar rays | collisions | line of sight (detection) |
 //! | --- | --- | --- | --- |
 //! | wall, door jamb, box edge | yes | yes | yes |
+//! | post (circle) | yes | yes | no |
 //! | solid object (circle) | yes | yes | no |
 //! | non-solid object | no | no | no |
 //!
@@ -63,6 +64,17 @@ pub struct BoxObstacle {
     pub size: Vector2<f64>,
     /// Rotation of the box's x axis from the world x axis [rad].
     pub yaw: f64,
+}
+
+/// A round post (a cylinder seen from above): centre [m] and radius [m]. Posts are anonymous
+/// obstacles — many of them make a field like the BARN worlds' — and, like solid objects,
+/// block rays and collide exactly as circles.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Post {
+    /// Centre [m].
+    pub centre: Vector2<f64>,
+    /// Radius [m], positive.
+    pub radius: f64,
 }
 
 /// A tagged object that detection can report (a ball, a person, a charger).
@@ -256,6 +268,7 @@ pub struct World {
     walls: Vec<Segment>,
     doors: Vec<Door>,
     boxes: Vec<BoxObstacle>,
+    posts: Vec<Post>,
     objects: Vec<Object>,
     /// Cache: walls, door jambs and box edges.
     segments: Vec<Segment>,
@@ -317,6 +330,19 @@ impl World {
         }
         self.boxes.push(b);
         self.rebuild();
+        Ok(())
+    }
+
+    /// Adds a post; refuses a non-finite centre or a radius that is not positive.
+    pub fn add_post(&mut self, post: Post) -> Result<(), WorldError> {
+        check_finite("post", &[post.centre.x, post.centre.y, post.radius])?;
+        if post.radius <= 0.0 {
+            return Err(WorldError::NonPositive {
+                what: "post radius",
+                value: post.radius,
+            });
+        }
+        self.posts.push(post);
         Ok(())
     }
 
@@ -389,6 +415,11 @@ impl World {
         &self.boxes
     }
 
+    /// The posts, in the order added.
+    pub fn posts(&self) -> &[Post] {
+        &self.posts
+    }
+
     /// The objects, in the order added.
     pub fn objects(&self) -> &[Object] {
         &self.objects
@@ -405,8 +436,8 @@ impl World {
     }
 
     /// Distance [m] from `origin` along `dir` (any non-zero length) to the nearest solid
-    /// segment or solid object, if one is hit within `max_range` [m]. A ray starting inside
-    /// a solid object hits at 0.
+    /// segment, post or solid object, if one is hit within `max_range` [m]. A ray starting
+    /// inside a post or a solid object hits at 0.
     pub fn ray_cast(&self, origin: Vector2<f64>, dir: Vector2<f64>, max_range: f64) -> Option<f64> {
         let norm = dir.norm();
         if !(norm > 0.0 && norm.is_finite()) {
@@ -415,30 +446,29 @@ impl World {
         let d = dir / norm;
         let segments = self.segments.iter().filter_map(|s| s.ray_hit(origin, d));
         let circles = self
-            .solid_objects()
-            .filter_map(|o| ray_circle(origin, d, o.position, o.radius));
+            .circles()
+            .filter_map(|(c, r)| ray_circle(origin, d, c, r));
         segments
             .chain(circles)
             .filter(|&t| t <= max_range)
             .min_by(f64::total_cmp)
     }
 
-    /// Distance [m] from `p` to the nearest solid segment or solid object; 0 inside a box or a
-    /// solid object, infinite in an empty world.
+    /// Distance [m] from `p` to the nearest solid segment, post or solid object; 0 inside a
+    /// box, a post or a solid object, infinite in an empty world.
     pub fn clearance(&self, p: Vector2<f64>) -> f64 {
         if self.box_corners.iter().any(|c| point_in_polygon(p, c)) {
             return 0.0;
         }
         let segments = self.segments.iter().map(|s| s.distance_to(p));
-        let circles = self
-            .solid_objects()
-            .map(|o| ((p - o.position).norm() - o.radius).max(0.0));
+        let circles = self.circles().map(|(c, r)| ((p - c).norm() - r).max(0.0));
         segments.chain(circles).fold(f64::INFINITY, f64::min)
     }
 
     /// Whether the closed polygon with world-frame `vertices` [m] (any simple polygon, in
-    /// either order) touches or overlaps a solid segment, box or solid object. Fewer than
-    /// 3 vertices never collide.
+    /// either order) touches or overlaps a solid segment, box, post or solid object (a
+    /// circle collides when its centre is inside the polygon or an edge comes within its
+    /// radius). Fewer than 3 vertices never collide.
     pub fn collides(&self, vertices: &[Vector2<f64>]) -> bool {
         if vertices.len() < 3 {
             return false;
@@ -450,9 +480,8 @@ impl World {
             .box_corners
             .iter()
             .any(|c| point_in_polygon(vertices[0], c));
-        let hits_circle = self.solid_objects().any(|o| {
-            point_in_polygon(o.position, vertices)
-                || polygon_edges(vertices).any(|e| e.distance_to(o.position) <= o.radius)
+        let hits_circle = self.circles().any(|(c, r)| {
+            point_in_polygon(c, vertices) || polygon_edges(vertices).any(|e| e.distance_to(c) <= r)
         });
         hits_segment || inside_box || hits_circle
     }
@@ -493,8 +522,12 @@ impl World {
         })
     }
 
-    fn solid_objects(&self) -> impl Iterator<Item = &Object> {
-        self.objects.iter().filter(|o| o.solid)
+    /// Every circle that blocks rays and collides: posts and solid objects (centre [m],
+    /// radius [m]).
+    fn circles(&self) -> impl Iterator<Item = (Vector2<f64>, f64)> + '_ {
+        let posts = self.posts.iter().map(|p| (p.centre, p.radius));
+        let objects = self.objects.iter().filter(|o| o.solid);
+        posts.chain(objects.map(|o| (o.position, o.radius)))
     }
 
     /// Refills the segment and corner caches from the elements.
