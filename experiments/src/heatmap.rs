@@ -93,10 +93,19 @@ pub fn write(path: &[EpochPoint], out: &Path) -> Result<(), Box<dyn std::error::
         }
         root.present()?;
     }
-    let mut encoder = png::Encoder::new(BufWriter::new(File::create(out)?), w, h);
+    write_png(out, (w, h), &rgb)
+}
+
+/// Writes the 8-bit RGB image `rgb` of `size` (width, height) [px] as the PNG file `out`.
+pub fn write_png(
+    out: &Path,
+    size: (u32, u32),
+    rgb: &[u8],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut encoder = png::Encoder::new(BufWriter::new(File::create(out)?), size.0, size.1);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    encoder.write_header()?.write_image_data(&rgb)?;
+    encoder.write_header()?.write_image_data(rgb)?;
     Ok(())
 }
 

@@ -122,7 +122,8 @@ pub struct Results {
     pub timings: Timings,
 }
 
-fn bar(len: usize, what: &str) -> ProgressBar {
+/// A progress bar on stderr for `len` items labelled `what`.
+pub fn bar(len: usize, what: &str) -> ProgressBar {
     let style = ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} {elapsed}/{eta}")
         .map(|s| s.progress_chars("=> "))
         .unwrap_or_else(|_| ProgressStyle::default_bar());

@@ -71,7 +71,7 @@ pub fn cell_centre(i: usize, j: usize) -> Vector2<f64> {
 }
 
 /// One run: the `world success collided timeout time_s metric` line.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Run {
     /// World index.
     pub world: usize,

@@ -4,10 +4,24 @@
 //! without touching a post; success needs the goal within 1 m. [`data`] reads the worlds,
 //! their reference paths and runs; [`score`] is the benchmark's score.
 //!
+//! `serp-experiments barn` drives the benchmark with serp's navigation stack: [`posts`]
+//! builds each world in serp-sim, [`drive`] runs the stack on it in simulated time (with
+//! [`recovery`], ASE as serpd runs it) with the settings of [`jackal`], [`runs`] spreads
+//! the runs of the worlds [`selection`] names over threads and summarises them, and
+//! [`output`] writes the results files and [`plot`] the figure.
+//!
 //! The data ship with the crate (`experiments/data/barn/`, MIT licence, see its README).
 
 pub mod data;
+pub mod drive;
+pub mod jackal;
+pub mod output;
+pub mod plot;
+pub mod posts;
+pub mod recovery;
+pub mod runs;
 pub mod score;
+pub mod selection;
 
 use data::{DataError, Grid, Run};
 use std::path::{Path, PathBuf};
