@@ -10,14 +10,21 @@
 //! diff-drive base (grid A*), RUNS times after WARMUP, each plan recomputing the distance
 //! field. Prints median / p99 / max [ms] with the plan's figures, then one JSON line. No
 //! criterion: a plain binary (`harness = false`).
+//!
+//! Then one epoch of ASE's global layer: the Hunter grown by the default 8 cm margin finds
+//! no way through a 0.85 m door (0.905 m > 0.85 m); the margin is lowered down the
+//! `MarginLadder` (each step a new profile and a plan) until a path is found. Timed from the
+//! first failed plan to the path, RUNS times.
 
 use core::f64::consts::FRAC_PI_2;
 use nalgebra::Vector2;
 use serde_json::json;
+use serp_core::ase::MarginLadder;
 use serp_core::closed_loop::Timing;
 use serp_core::global_path::{Cell, OccupancyGrid};
 use serp_core::hybrid_astar::{FootprintPlanner, Goal, HybridConfig, PathPoint, PathSummary};
 use serp_core::kinematics::Pose;
+use serp_core::params::ParamId;
 use serp_core::vehicle::VehicleProfile;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -82,8 +89,76 @@ fn main() -> ExitCode {
         }
     }
     print_table(&results);
-    print_json(&results);
+    let epoch = match global_epoch() {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("global_plan bench: global-layer epoch: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    println!(
+        "global-layer ASE epoch (Hunter, 0.85 m door, margin 0.08 m down to {:.3} m in {} \
+         plans): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        epoch.margin, epoch.plans, epoch.time.median, epoch.time.p99, epoch.time.max
+    );
+    print_json(&results, &epoch);
     ExitCode::SUCCESS
+}
+
+/// One global-layer epoch's figures.
+struct Epoch {
+    time: Timing,
+    /// Margin the path was found with [m].
+    margin: f64,
+    /// Plans made, the first failed one included.
+    plans: usize,
+}
+
+/// Times the global layer's epoch (module doc).
+fn global_epoch() -> Result<Epoch, String> {
+    let grid = map(
+        &[Rect(1.0, 8.6, 29.0, 11.4)],
+        &[Rect(15.0, 8.6, 15.2, 9.575), Rect(15.0, 10.425, 15.2, 11.4)],
+    )?;
+    let hunter = VehicleProfile::hunter2();
+    let nominal = ParamId::PlanMargin.spec().default;
+    let config = HybridConfig::for_profile(&hunter);
+    let mut planner =
+        FootprintPlanner::new(&grid, &hunter.grown(nominal), config).map_err(|e| e.to_string())?;
+    let (start, goal) = (Pose::new(3.0, 10.0, 0.0), to(27.0, 10.0, Some(0.0)));
+    let mut out: Vec<PathPoint> = Vec::with_capacity(8000);
+    let mut times = Vec::with_capacity(RUNS);
+    let (mut margin, mut plans) = (nominal, 0);
+    for k in 0..WARMUP + RUNS {
+        let began = Instant::now();
+        planner
+            .set_profile(&hunter.grown(nominal))
+            .map_err(|e| e.to_string())?;
+        if planner.plan(&grid, start, goal, &mut out).is_ok() {
+            return Err("the nominal margin should find no way".into());
+        }
+        plans = 1;
+        let mut found = None;
+        for m in MarginLadder::below(nominal) {
+            planner
+                .set_profile(&hunter.grown(m))
+                .map_err(|e| e.to_string())?;
+            plans += 1;
+            if planner.plan(&grid, start, goal, &mut out).is_ok() {
+                found = Some(m);
+                break;
+            }
+        }
+        margin = found.ok_or("no margin down to the floor finds the door")?;
+        if k >= WARMUP {
+            times.push(began.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    Ok(Epoch {
+        time: Timing::of(&mut times),
+        margin,
+        plans,
+    })
 }
 
 /// Plans WARMUP + RUNS times and times the last RUNS.
@@ -222,7 +297,7 @@ fn print_table(results: &[Measured]) {
     }
 }
 
-fn print_json(results: &[Measured]) {
+fn print_json(results: &[Measured], epoch: &Epoch) {
     let rows: Vec<_> = results
         .iter()
         .map(|r| {
@@ -235,5 +310,12 @@ fn print_json(results: &[Measured]) {
             })
         })
         .collect();
-    println!("{}", json!({ "bench": "global_plan", "cases": rows }));
+    let global = json!({
+        "plan_ms": {"median": epoch.time.median, "p99": epoch.time.p99, "max": epoch.time.max},
+        "margin_m": epoch.margin, "plans": epoch.plans,
+    });
+    println!(
+        "{}",
+        json!({ "bench": "global_plan", "cases": rows, "global_epoch": global })
+    );
 }

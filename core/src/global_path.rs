@@ -837,6 +837,14 @@ impl GridPlanner {
         Ok(summary)
     }
 
+    /// Changes the inflation radius [m] from the next plan on (no allocation): the global
+    /// layer's ASE lowers it when no path is found.
+    pub fn set_inflation_radius(&mut self, radius: f64) -> Result<(), ConfigError> {
+        PlannerConfig::new(radius).validate()?;
+        self.costmap.radius = radius / self.resolution;
+        Ok(())
+    }
+
     /// Whether `cell` is blocked (occupied or inflated) in the costmap last computed by
     /// [`GridPlanner::plan`] (every plan whose start and goal are in the grid recomputes
     /// it); false before the first plan and outside the grid.

@@ -63,6 +63,12 @@ pub enum ParamId {
     PassDist,
     /// ASE: how far the robot reverses after a stall or near collision before a retry.
     BackupDist,
+    /// Global planner: clearance kept beyond the footprint on every side.
+    PlanMargin,
+    /// ASE: window over which the goal must be approached (oscillation test).
+    ProgressTime,
+    /// ASE: how much closer to the goal the robot must get within that window.
+    ProgressDist,
 }
 
 /// When a change to a parameter can take effect.
@@ -132,17 +138,17 @@ use Scope::{Live, Restart};
 /// Every planner tunable, in fixed order (index = `ParamId as usize`).
 /// Columns: id, MAVLink name, config key, unit, (min, max, default), integer, scope, meaning.
 #[rustfmt::skip]
-pub const TABLE: [ParamSpec; 26] = [
+pub const TABLE: [ParamSpec; 29] = [
     spec(P::QS, "MPC_Q_S", "q_s", "1/m^2", (0.0, 100.0, 1.0), false, Live,
         "weight of the squared deviation from the reference path states"),
     spec(P::PV, "MPC_P_V", "p_v", "s^2/m^2", (0.0, 100.0, 1.0), false, Live,
         "weight of the squared deviation from the reference speed"),
     spec(P::Eta, "MPC_ETA", "eta", "1/m", (0.0, 100.0, 1.0), false, Live,
         "reward per metre of obstacle clearance, summed over the horizon"),
-    spec(P::DMax, "MPC_D_MAX", "d_max", "m", (0.05, 5.0, 0.5), false, Live,
+    spec(P::DMax, "MPC_D_MAX", "d_max", "m", (0.1, 5.0, 0.5), false, Live,
         "clearance beyond which no further reward is given"),
-    spec(P::DMin, "MPC_D_MIN", "d_min", "m", (0.0, 1.0, 0.1), false, Live,
-        "clearance the footprint must keep from every obstacle point (a soft-exact constraint)"),
+    spec(P::DMin, "MPC_D_MIN", "d_min", "m", (0.02, 1.0, 0.1), false, Live,
+        "clearance the footprint keeps from every obstacle point (exact-penalty constraint); ASE may lower it, not below 2 cm"),
     spec(P::Rho, "MPC_RHO", "rho", "1/m", (1.0, 1.0e5, 400.0), false, Live,
         "exact (l1) penalty per metre of clearance below d_min, per horizon step"),
     spec(P::Bk, "MPC_BK", "bk", "1", (1.0e-3, 10.0, 0.1), false, Live,
@@ -185,6 +191,12 @@ pub const TABLE: [ParamSpec; 26] = [
         "a retry that gets this much closer to the goal than where it failed is verified"),
     spec(P::BackupDist, "ASE_BACKUP_DIST", "backup_dist", "m", (0.0, 5.0, 1.0), false, Live,
         "after a stall or near collision, reverse this far (straight) before the retry; 0: no"),
+    spec(P::PlanMargin, "NAV_MARGIN", "plan_margin", "m", (0.01, 1.0, 0.08), false, Live,
+        "clearance the global path keeps beyond the footprint on every side; ASE lowers it, not below 1 cm, when no path is found"),
+    spec(P::ProgressTime, "ASE_PROG_TIME", "progress_time", "s", (1.0, 600.0, 30.0), false, Live,
+        "getting less than ASE_PROG_DIST closer to the goal within this time is a failure (oscillation)"),
+    spec(P::ProgressDist, "ASE_PROG_DIST", "progress_dist", "m", (0.0, 10.0, 0.5), false, Live,
+        "progress towards the goal the robot must make within ASE_PROG_TIME"),
 ];
 
 impl ParamId {
@@ -314,6 +326,8 @@ pub struct PlannerParams {
     pub tolerance: f64,
     /// See [`ParamId::MaxIter`].
     pub max_iter: u32,
+    /// See [`ParamId::PlanMargin`] [m] (the global planner's, not the MPC's).
+    pub plan_margin: f64,
     /// ASE's rows: failure thresholds and the self-evolution settings.
     pub ase: AseParams,
 }
@@ -345,6 +359,10 @@ pub struct AseParams {
     pub pass_dist: f64,
     /// See [`ParamId::BackupDist`] [m].
     pub backup_dist: f64,
+    /// See [`ParamId::ProgressTime`] [s].
+    pub progress_time: f64,
+    /// See [`ParamId::ProgressDist`] [m].
+    pub progress_dist: f64,
 }
 
 impl Default for AseParams {
@@ -371,6 +389,7 @@ impl Default for PlannerParams {
             relin_tol: 0.0,
             tolerance: 0.0,
             max_iter: 0,
+            plan_margin: 0.0,
             ase: AseParams {
                 goal_time: 0.0,
                 stall_time: 0.0,
@@ -383,6 +402,8 @@ impl Default for PlannerParams {
                 step_max: 0.0,
                 pass_dist: 0.0,
                 backup_dist: 0.0,
+                progress_time: 0.0,
+                progress_dist: 0.0,
             },
         };
         for s in &TABLE {
@@ -422,6 +443,9 @@ impl PlannerParams {
             P::StepMax => self.ase.step_max,
             P::PassDist => self.ase.pass_dist,
             P::BackupDist => self.ase.backup_dist,
+            P::PlanMargin => self.plan_margin,
+            P::ProgressTime => self.ase.progress_time,
+            P::ProgressDist => self.ase.progress_dist,
         }
     }
 
@@ -480,6 +504,9 @@ impl PlannerParams {
             P::StepMax => self.ase.step_max = value,
             P::PassDist => self.ase.pass_dist = value,
             P::BackupDist => self.ase.backup_dist = value,
+            P::PlanMargin => self.plan_margin = value,
+            P::ProgressTime => self.ase.progress_time = value,
+            P::ProgressDist => self.ase.progress_dist = value,
         }
     }
 }

@@ -485,9 +485,9 @@ mod tests {
     #[test]
     fn d_min_and_d_max_can_move_together_in_either_direction() {
         let mut scene = hunter();
-        scene["params"] = json!({"d_min": 0.01, "d_max": 0.05});
+        scene["params"] = json!({"d_min": 0.02, "d_max": 0.1});
         let s = parse(&scene.to_string()).unwrap();
-        assert_eq!((s.params.d_min, s.params.d_max), (0.01, 0.05));
+        assert_eq!((s.params.d_min, s.params.d_max), (0.02, 0.1));
         scene["params"] = json!({"d_min": 0.9, "d_max": 3.0});
         let s = parse(&scene.to_string()).unwrap();
         assert_eq!((s.params.d_min, s.params.d_max), (0.9, 3.0));

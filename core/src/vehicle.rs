@@ -50,6 +50,19 @@ pub struct VehicleProfile {
 pub const PROFILE_NAMES: [&str; 2] = ["hunter2", "scout-mini"];
 
 impl VehicleProfile {
+    /// The vehicle grown by `margin` [m] (negative counts as 0) on every side — front, back
+    /// and both flanks: the footprint a planner keeps clear so that paths keep that much
+    /// clearance from what the perception saw.
+    pub fn grown(&self, margin: f64) -> VehicleProfile {
+        let margin = margin.max(0.0);
+        VehicleProfile {
+            length: self.length + 2.0 * margin,
+            width: self.width + 2.0 * margin,
+            rear_overhang: self.rear_overhang + margin,
+            ..*self
+        }
+    }
+
     /// AgileX Hunter 2.0: 0.98 × 0.745 m, wheelbase 0.650 m, track 0.605 m, 1.5 m/s, centre
     /// steering 0.461 rad.
     pub fn hunter2() -> Self {
@@ -249,6 +262,18 @@ impl From<VehicleProfile> for RawProfile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grown_adds_the_margin_on_every_side() {
+        let hunter = VehicleProfile::hunter2();
+        let grown = hunter.grown(0.1);
+        assert!((grown.width - (hunter.width + 0.2)).abs() < 1e-12);
+        assert!((grown.length - (hunter.length + 0.2)).abs() < 1e-12);
+        assert!((grown.rear_overhang - (hunter.rear_overhang + 0.1)).abs() < 1e-12);
+        assert_eq!(grown.kinematics, hunter.kinematics);
+        assert_eq!(hunter.grown(0.0), hunter);
+        assert_eq!(hunter.grown(-1.0), hunter);
+    }
 
     #[test]
     fn built_in_profiles_are_valid_and_round_trip_through_toml() {

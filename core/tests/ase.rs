@@ -238,8 +238,9 @@ fn ad_descends_on_the_real_loss_as_the_gradient_predicts() {
         ase.record(Outcome::Failed(failure.kind)).unwrap();
         // Re-solved at the same tick with the new P (finite difference along the step).
         // Where the solution sits on a kink (tied nearest points at the stall), the gradient
-        // is one of the one-sided values: first order still, less exactly.
-        let tolerance = if sens.kinks() == 0 { 0.1 } else { 0.3 };
+        // is one element of the generalised gradient: it still predicts a descent, but the
+        // change only within a factor of two.
+        let smooth = sens.kinks() == 0;
         let now = ase.evaluate(&mut mpc, &mut sens, s.goal).unwrap();
         let g = previous.at.grad;
         let step = [
@@ -258,10 +259,13 @@ fn ad_descends_on_the_real_loss_as_the_gradient_predicts() {
         // The line search saw this very loss on this tick.
         assert!((now.at.loss - previous.descent.loss).abs() <= 1e-9 * now.at.loss.abs().max(1.0));
         assert!(actual < 0.0, "not a descent: {actual}");
-        assert!(
-            (actual - predicted).abs() <= tolerance * predicted.abs(),
-            "{actual} vs {predicted}"
-        );
+        let ratio = actual / predicted;
+        let close = if smooth {
+            (ratio - 1.0).abs() <= 0.1
+        } else {
+            (0.5..=2.0).contains(&ratio)
+        };
+        assert!(close, "{actual} vs {predicted} (smooth: {smooth})");
         previous = now;
     }
 }

@@ -81,7 +81,12 @@ fn numbers(value: &Value, len: usize, what: &str) {
 
 fn check_step(line: &Value, index: usize, dt: f64) {
     let step = object(line, &format!("step line {index}"));
-    assert_eq!(keys(step), ["control", "solve_ms", "state", "t"], "{line}");
+    assert_eq!(
+        keys(step),
+        ["control", "detour", "solve_ms", "state", "t"],
+        "{line}"
+    );
+    finite(&step["detour"], "detour");
     let t = finite(&step["t"], "t");
     assert!(
         (t - index as f64 * dt).abs() < 1e-9,

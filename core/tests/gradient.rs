@@ -52,18 +52,18 @@ fn cases() -> Vec<Case> {
     let mut weak_eta = tight(PlannerParams::default());
     weak_eta.eta = 0.01;
     let post = World {
-        points: vec![Vector2::new(2.6, 0.45)],
+        points: vec![Vector2::new(2.6, 0.485)],
     };
     vec![
         Case {
-            // A thin post 0.0775 m from the footprint's side when on the reference: the
-            // clearance constraint holds the robot d_min = 0.1 m from it (one point binds,
-            // σ = 0), against the pull of the reference.
+            // A thin post 0.1125 m from the footprint's side on the reference (clear of d_min,
+            // so no detour), the robot starting 3 cm nearer it: the clearance constraint holds
+            // it d_min = 0.1 m from the post (one point binds, σ = 0) while it converges.
             name: "held at d_min beside a post",
             robot: hunter(),
             world: post,
             path: vec![(0.0, 0.0), (10.0, 0.0)],
-            pose: Pose::new(2.0, 0.0, 0.0),
+            pose: Pose::new(2.0, 0.03, 0.0),
             last: Control { v: 1.0, steer: 0.0 },
             goal: Pose::new(10.0, 0.0, 0.0),
             params: weak_eta,

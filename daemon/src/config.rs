@@ -35,10 +35,8 @@
 //! origin = [-20.0, -20.0]           # world position of the grid's corner [m]
 //! size = [40.0, 40.0]               # [m]
 //! resolution = 0.1                  # [m/cell]
-//! inflation = 0.45                  # half-width the global path keeps clear [m] (≥ half the
-//!                                   # width): the planner's footprint is the vehicle's grown
-//!                                   # by inflation − width/2 on every side (car-like:
-//!                                   # Hybrid-A*; diff-drive: the grid inflated by it)
+//!                                   # (the clearance the global path keeps beyond the
+//!                                   # footprint is a live parameter: [mpc] plan_margin)
 //!
 //! [control]
 //! rate = 50.0                       # control-loop rate [Hz]
@@ -214,10 +212,10 @@ pub struct MapConfig {
     pub size: [f64; 2],
     /// Cell size [m].
     pub resolution: f64,
-    /// Half-width the global path keeps clear [m], ≥ half the vehicle width: the planner's
-    /// footprint is the vehicle's grown by `inflation − width/2` (the clearance margin) on
-    /// every side; for diff-drive it is the grid's inflation radius.
-    pub inflation: f64,
+    /// Gone: the clearance the global path keeps is `[mpc] plan_margin` (a live parameter
+    /// ASE may lower). Accepted only to refuse it with that advice.
+    #[serde(default, skip_serializing)]
+    pub inflation: Option<f64>,
 }
 
 /// The control loop.
@@ -416,7 +414,7 @@ impl Default for MapConfig {
             origin: [-20.0, -20.0],
             size: [40.0, 40.0],
             resolution: 0.1,
-            inflation: 0.45,
+            inflation: None,
         }
     }
 }
@@ -697,7 +695,16 @@ impl Config {
         let m = &self.map;
         positive("map.resolution", m.resolution)?;
         positive("map.size", m.size[0].min(m.size[1]))?;
-        positive("map.inflation", m.inflation)?;
+        if let Some(inflation) = m.inflation {
+            return Err(invalid(
+                "map.inflation",
+                format!(
+                    "is gone: set [mpc] plan_margin, the clearance the global path keeps \
+                     beyond the footprint on every side (inflation − width/2 = {:.3} m here)",
+                    inflation - 0.5 * self.vehicle.width
+                ),
+            ));
+        }
         if !(m.origin[0].is_finite() && m.origin[1].is_finite()) {
             return Err(invalid("map.origin", "must be finite"));
         }
@@ -706,16 +713,6 @@ impl Config {
             return Err(invalid(
                 "map.size",
                 format!("{cells:.0} cells: at most 4 million (coarsen map.resolution)"),
-            ));
-        }
-        if m.inflation < 0.5 * self.vehicle.width {
-            return Err(invalid(
-                "map.inflation",
-                format!(
-                    "{} m is less than half the vehicle width ({} m): paths would graze walls",
-                    m.inflation,
-                    0.5 * self.vehicle.width
-                ),
             ));
         }
         Ok(())
@@ -893,8 +890,12 @@ mod tests {
         assert!(e.message.contains("exceeds vehicle.max_speed"), "{e}");
         let e = error("bus = \"can_agilex\"", "bus = \"udp://nowhere\"");
         assert_eq!(e.field, "base.bus", "{e}");
-        let e = error("inflation = 0.45", "inflation = 0.2");
-        assert!(e.message.contains("half the vehicle width"), "{e}");
+        let e = error("resolution = 0.1", "resolution = 0.1\ninflation = 0.45");
+        assert_eq!(e.field, "map.inflation", "{e}");
+        assert!(
+            e.message.contains("plan_margin") && e.message.contains("0.078"),
+            "{e}"
+        );
         let e = error("kinematics = \"bicycle\"", "kinematics = \"diff\"");
         assert_eq!(e.field, "vehicle", "{e}");
         assert!(e.message.contains("wheelbase"), "{e}");

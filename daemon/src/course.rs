@@ -5,8 +5,9 @@
 //! - **World**: the scenario's world with every scripted event applied up front (memorize
 //!   learns the world as it ends up, not its changes), its solid segments and objects sampled
 //!   every [`POINT_SPACING`] as the closed loop's obstacle points.
-//! - **Global path**: A* on an occupancy grid holding all those points, the grid and the
-//!   inflation of the config's `[map]` (grown to cover the scenario, as `serpd demo` does),
+//! - **Global path**: A* on an occupancy grid holding all those points, the config's `[map]`
+//!   grid (grown to cover the scenario, as `serpd demo` does) inflated by half the vehicle's
+//!   width plus `[mpc] plan_margin`,
 //!   with the whole world known from the start. This is the diff-drive flavour of the
 //!   navigator's planner; car-like robots drive Hybrid-A* paths with reverse stretches in the
 //!   daemon, but the closed loop follows a forward polyline, so memorize stays on A*.
@@ -35,7 +36,7 @@ const MAP_MARGIN: f64 = 2.0;
 /// The planning grid's cells are the config's `map.resolution` divided by this. Every point
 /// of a wall marks its cell, up to the tip of a door jamb, while the navigator's grid holds
 /// lidar returns, which seldom land there; at the config's resolution that quantisation alone
-/// closes the corridor's 1.2 m door to A* with a 0.45 m inflation.
+/// closes the corridor's 1.2 m door to A* with the Hunter's 0.45 m inflation.
 const GRID_REFINEMENT: f64 = 2.0;
 /// Most points of one planned path.
 const MAX_PATH_POINTS: usize = 4096;
@@ -77,7 +78,9 @@ impl Course {
         }
         let points = sample(&world);
         let lidar = Lidar::new(scenario.lidar).map_err(|e| format!("{file}: lidar: {e}"))?;
-        let (grid, planner) = planning_grid(&covering(config.map, scenario, Some(goal)), &points)?;
+        let map = covering(config.map, scenario, Some(goal));
+        let inflation = 0.5 * config.vehicle.width + config.mpc.plan_margin;
+        let (grid, planner) = planning_grid(&map, inflation, &points)?;
         let robot = config
             .vehicle
             .robot_model()
@@ -204,6 +207,7 @@ fn sample(world: &World) -> Vec<Vector2<f64>> {
 /// An occupancy grid over `map` with `points` occupied, and its A* planner.
 fn planning_grid(
     map: &MapConfig,
+    inflation: f64,
     points: &[Vector2<f64>],
 ) -> Result<(OccupancyGrid, GridPlanner), String> {
     let resolution = map.resolution / GRID_REFINEMENT;
@@ -214,7 +218,7 @@ fn planning_grid(
     for p in points {
         grid.mark_occupied(*p);
     }
-    let planner = GridPlanner::new(&grid, PlannerConfig::new(map.inflation))
+    let planner = GridPlanner::new(&grid, PlannerConfig::new(inflation))
         .map_err(|e| format!("planning grid: {e}"))?;
     Ok((grid, planner))
 }

@@ -334,6 +334,8 @@ mod tests {
             initial: Tunables::default(),
             epochs,
             end,
+            layer: serp_core::ase::Layer::Local,
+            plan_margin: None,
         }
     }
 

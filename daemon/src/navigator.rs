@@ -5,12 +5,17 @@
 //! The planner is `serp_core::hybrid_astar`'s footprint-aware one: for a car-like robot
 //! Hybrid-A* with the oriented footprint, forward and in reverse, to the goal's heading when
 //! it has one; for diff-drive grid A* on the inflated grid. Its footprint is the vehicle's
-//! grown by the clearance margin `[map] inflation − width / 2` on every side
-//! ([`planning_profile`]), so `inflation` stays the half-width the planner keeps clear. The
-//! MPC keeps only the exact footprint clear, so the robot may stand nearer than the margin
-//! to an obstacle (it stopped beside a box): a start the grown footprint collides at is
-//! planned for with the exact footprint by a second planner (car-like, margin > 0 only;
-//! it doubles the planner's memory). The
+//! grown by the clearance margin, the live parameter `NAV_MARGIN` (`[mpc] plan_margin`), on
+//! every side ([`VehicleProfile::grown`]). The MPC keeps only d_min clear, so the robot may stand
+//! nearer than the margin to an obstacle (it stopped beside a box): a start the grown
+//! footprint collides at is planned for with the exact footprint by a second planner
+//! (car-like only; it doubles the planner's memory).
+//!
+//! ASE on the global layer ([`serp_core::ase::margin`]): when the goal is in collision or
+//! there is no way through with the margin in force, the margin is lowered step by step down
+//! to its 1 cm floor and the goal planned again; the first margin that gives a path is put in
+//! force (`NAV_MARGIN` shows it), reported as an episode of the global layer in the ASE log
+//! and as STATUSTEXT, and the configured margin comes back with the next goal. The
 //! path goes to the control loop as a [`SegmentTracker`], which drives its forward and
 //! reverse stretches one after the other.
 //!
@@ -25,11 +30,14 @@
 use crate::config::MapConfig;
 use crate::events::Severity;
 use crate::nav_outcome::{Outcome, Reason, plan_reason};
+use crate::recovery::EpisodeReport;
 use crate::state::{ActiveGoal, Goal, Shared};
 use nalgebra::Vector2;
+use serp_core::ase::MarginLadder;
 use serp_core::global_path::{ConfigError, OccupancyGrid};
 use serp_core::hybrid_astar::{self, FootprintPlanner, HybridConfig, HybridError, PathPoint};
 use serp_core::kinematics::{Kinematics, Pose};
+use serp_core::params::ParamId;
 use serp_core::reference::SegmentTracker;
 use serp_core::vehicle::VehicleProfile;
 use serp_hal::perception::MAX_POINTS;
@@ -50,6 +58,11 @@ pub const ABANDON_AFTER: u32 = 3;
 pub struct Navigator {
     shared: Arc<Shared>,
     grid: OccupancyGrid,
+    vehicle: VehicleProfile,
+    /// The clearance margin the planner is set up for [m].
+    margin: f64,
+    /// The margin before ASE lowered it for the current goal [m]; put back at the next goal.
+    lowered_from: Option<f64>,
     planner: FootprintPlanner,
     /// The planner for the exact footprint, for starts within the margin of an obstacle.
     exact: Option<FootprintPlanner>,
@@ -93,7 +106,8 @@ impl Navigator {
             cells(map.size[0]),
             cells(map.size[1]),
         )?;
-        let profile = planning_profile(vehicle, map.inflation);
+        let margin = shared.params.get().plan_margin;
+        let profile = vehicle.grown(margin);
         let mut config = HybridConfig::for_profile(vehicle);
         config.diff_margin = 0.0; // the profile is grown already
         let planner = FootprintPlanner::new(&grid, &profile, config)?;
@@ -107,6 +121,9 @@ impl Navigator {
         Ok(Navigator {
             shared,
             grid,
+            vehicle: *vehicle,
+            margin,
+            lowered_from: None,
             planner,
             exact,
             path: Vec::with_capacity(MAX_PATH_POINTS),
@@ -134,6 +151,7 @@ impl Navigator {
                     }
                     next_plan = Instant::now();
                     self.progress = Progress::default();
+                    self.restore_margin();
                 }
             }
             self.integrate();
@@ -178,13 +196,20 @@ impl Navigator {
         let Some(start) = self.start(status.localised, status.pose) else {
             return;
         };
-        let goal = hybrid_astar::Goal {
+        let target = hybrid_astar::Goal {
             position: Vector2::new(goal.x, goal.y),
             heading: goal.yaw,
         };
-        let mut planned = self.planner.plan(&self.grid, start, goal, &mut self.path);
-        if let (Err(HybridError::StartInCollision), Some(exact)) = (&planned, &mut self.exact) {
-            planned = exact.plan(&self.grid, start, goal, &mut self.path);
+        let wanted = self.shared.params.get().plan_margin;
+        if wanted != self.margin {
+            self.use_margin(wanted);
+        }
+        let mut planned = self.plan_once(start, target);
+        if matches!(
+            planned,
+            Err(HybridError::NoWayThrough { .. } | HybridError::GoalInCollision { .. })
+        ) {
+            planned = self.lower_margin(goal, start, target, planned);
         }
         let planned = planned
             .map_err(|e| (plan_reason(&e), e.to_string()))
@@ -201,6 +226,89 @@ impl Navigator {
                 self.deliver(seq, Some(tracker), None);
             }
             Err((why, detail)) => self.failed(seq, why, &detail),
+        }
+    }
+
+    /// One plan with the margin in force (the exact footprint when the start is within it).
+    fn plan_once(
+        &mut self,
+        start: Pose,
+        goal: hybrid_astar::Goal,
+    ) -> Result<hybrid_astar::PathSummary, HybridError> {
+        let planned = self.planner.plan(&self.grid, start, goal, &mut self.path);
+        match (&planned, &mut self.exact) {
+            (Err(HybridError::StartInCollision), Some(exact)) => {
+                exact.plan(&self.grid, start, goal, &mut self.path)
+            }
+            _ => planned,
+        }
+    }
+
+    /// ASE's global layer (module doc): plans with ever lower margins until one gives a path;
+    /// puts it in force and logs the episode. Returns the last plan's result.
+    fn lower_margin(
+        &mut self,
+        goal: Goal,
+        start: Pose,
+        target: hybrid_astar::Goal,
+        failed: Result<hybrid_astar::PathSummary, HybridError>,
+    ) -> Result<hybrid_astar::PathSummary, HybridError> {
+        let from = self.margin;
+        let why = failed
+            .as_ref()
+            .err()
+            .map(ToString::to_string)
+            .unwrap_or_default();
+        let mut planned = failed;
+        for margin in MarginLadder::below(from) {
+            self.use_margin(margin);
+            planned = self.plan_once(start, target);
+            if planned.is_ok() {
+                break;
+            }
+        }
+        let to = self.margin;
+        if planned.is_err() {
+            self.use_margin(from);
+        } else if self
+            .shared
+            .params
+            .update(|p| p.set(ParamId::PlanMargin, to))
+            .is_ok()
+        {
+            self.lowered_from.get_or_insert(from);
+        }
+        let report = EpisodeReport::global(goal, start, &why, [from, to], planned.is_ok());
+        let text = report.global_text();
+        self.shared.ase.record(report);
+        self.shared
+            .events
+            .emit(Severity::Warning, format_args!("{text}"));
+        planned
+    }
+
+    /// Sets the planners up for clearance margin `margin` [m] (the exact planner stays).
+    fn use_margin(&mut self, margin: f64) {
+        match self.planner.set_profile(&self.vehicle.grown(margin)) {
+            Ok(()) => self.margin = margin,
+            Err(e) => warn!("plan margin {margin} m refused: {e}"),
+        }
+    }
+
+    /// Puts the margin ASE lowered for the last goal back.
+    fn restore_margin(&mut self) {
+        let Some(from) = self.lowered_from.take() else {
+            return;
+        };
+        let restored = self
+            .shared
+            .params
+            .update(|p| p.set(ParamId::PlanMargin, from));
+        if restored.is_ok() {
+            self.shared.events.emit(
+                Severity::Info,
+                format_args!("ASE global: plan margin back to {from:.3} m"),
+            );
         }
     }
 
@@ -236,21 +344,6 @@ impl Navigator {
                 .emit(Severity::Warning, format_args!("no global path: {detail}"));
         }
         self.deliver(seq, None, end);
-    }
-}
-
-/// The vehicle as the planner sees it: grown by the clearance margin `inflation − width/2`
-/// [m] on every side (front, back and both flanks), so paths keep that much clear of what
-/// the perception saw (its cells, the lidar's noise) and `inflation` [m] is the half-width
-/// the planner keeps clear, as on a grid inflated by it. A config check keeps `inflation`
-/// at least half the width.
-pub fn planning_profile(vehicle: &VehicleProfile, inflation: f64) -> VehicleProfile {
-    let margin = (inflation - 0.5 * vehicle.width).max(0.0);
-    VehicleProfile {
-        length: vehicle.length + 2.0 * margin,
-        width: vehicle.width + 2.0 * margin,
-        rear_overhang: vehicle.rear_overhang + margin,
-        ..*vehicle
     }
 }
 
@@ -298,16 +391,5 @@ mod tests {
             (Some(Outcome::abandoned(Reason::GoalBlocked)), true)
         );
         assert!(driving.given_up);
-    }
-
-    #[test]
-    fn the_planning_footprint_is_the_vehicle_grown_by_the_clearance_margin() {
-        let hunter = VehicleProfile::hunter2();
-        let grown = planning_profile(&hunter, 0.5 * hunter.width + 0.1);
-        assert!((grown.width - (hunter.width + 0.2)).abs() < 1e-12);
-        assert!((grown.length - (hunter.length + 0.2)).abs() < 1e-12);
-        assert!((grown.rear_overhang - (hunter.rear_overhang + 0.1)).abs() < 1e-12);
-        assert_eq!(grown.kinematics, hunter.kinematics);
-        assert_eq!(planning_profile(&hunter, 0.5 * hunter.width), hunter);
     }
 }

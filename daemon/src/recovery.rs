@@ -46,11 +46,12 @@ use crate::param_memory::{ParamMemory, Recalled, Scene, footprint_width};
 use crate::state::{Goal, Shared, lock};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
+use serp_core::ase::epochs::STATUSTEXT_LEN;
 use serp_core::ase::failure::Sample;
 use serp_core::ase::{
     Advisor, AdvisorContext, AdvisorError, Ase, AseError, AseSettings, Epoch, EpochInput,
-    EpochRecord, Evaluation, Failure, FailureDetector, FailureKind, FailureThresholds, Outcome,
-    Status, Tunables,
+    EpochRecord, Evaluation, Failure, FailureDetector, FailureKind, FailureThresholds, Layer,
+    Outcome, Status, Tunables,
 };
 use serp_core::kinematics::{Control, Pose};
 use serp_core::mpc::Mpc;
@@ -119,10 +120,51 @@ pub struct EpisodeReport {
     pub recalled: Option<(Tunables, f32)>,
     /// P⁽⁰⁾.
     pub initial: Tunables,
-    /// The epochs, oldest first.
+    /// The epochs, oldest first (none for the global layer).
     pub epochs: Vec<EpochReport>,
     /// How it ended.
     pub end: EpisodeEnd,
+    /// Which planning layer it changed: the MPC's P (local) or the planner's margin (global).
+    pub layer: Layer,
+    /// Global layer: the planner's clearance margin before and after [m, m].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan_margin: Option<[f64; 2]>,
+}
+
+impl EpisodeReport {
+    /// An episode of the global layer for `goal`, from `pose`: no path because of `why`
+    /// with the margin `margins[0]`; `found` with `margins[1]` (else that was the last tried).
+    pub fn global(goal: Goal, pose: Pose, why: &str, margins: [f64; 2], found: bool) -> Self {
+        EpisodeReport {
+            started: crate::dump::rfc3339(SystemTime::now()),
+            goal,
+            failure: format!("{}: {why}", FailureKind::NoGlobalPath.name()),
+            pose,
+            scene: None,
+            captioner: None,
+            recalled: None,
+            initial: Tunables::default(),
+            epochs: Vec::new(),
+            end: if found {
+                EpisodeEnd::Verified
+            } else {
+                EpisodeEnd::Exhausted
+            },
+            layer: Layer::Global,
+            plan_margin: Some(margins),
+        }
+    }
+
+    /// A global episode in one STATUSTEXT line.
+    pub fn global_text(&self) -> String {
+        let [from, to] = self.plan_margin.unwrap_or([f64::NAN; 2]);
+        let mut text = match self.end {
+            EpisodeEnd::Verified => format!("ASE global: margin {from:.3}->{to:.3} m, path found"),
+            _ => format!("ASE global: no path down to margin {to:.3} m"),
+        };
+        text.truncate(STATUSTEXT_LEN);
+        text
+    }
 }
 
 /// The record of local replanning: the episodes (the last [`EPISODES_KEPT`]).
@@ -137,7 +179,8 @@ impl AseLog {
         lock(&self.episodes).iter().cloned().collect()
     }
 
-    fn begin(&self, report: EpisodeReport) {
+    /// Adds an episode (the oldest is dropped beyond [`EPISODES_KEPT`]).
+    pub fn record(&self, report: EpisodeReport) {
         let mut episodes = lock(&self.episodes);
         if episodes.len() == EPISODES_KEPT {
             episodes.pop_front();
@@ -598,7 +641,7 @@ impl Recovery {
         let settings = AseSettings::from(&p0.ase);
         let ase = Ase::new(Tunables::of(&p0), LossWeights::default(), settings)
             .map_err(|e| format!("cannot start: {e}"))?;
-        shared.ase.begin(EpisodeReport {
+        shared.ase.record(EpisodeReport {
             started: crate::dump::rfc3339(SystemTime::now()),
             goal,
             failure: failure.summary(),
@@ -609,6 +652,8 @@ impl Recovery {
             initial: Tunables::of(&p0),
             epochs: Vec::new(),
             end: EpisodeEnd::Running,
+            layer: Layer::Local,
+            plan_margin: None,
         });
         self.episodes += 1;
         Ok(Episode {

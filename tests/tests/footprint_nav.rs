@@ -1,8 +1,8 @@
 //! The footprint-aware navigation over the real processes: `serpd demo` (the `serpd` binary
 //! running serp-sim) drives a Hunter 2.0 through the scenarios of `sim-hil/scenarios/` that
 //! need its footprint and its reverse gear — an L-turn with a door, a gate that narrows on
-//! the way, a dead end to back out of, a U-turn in a corridor — to the goal, with no contact
-//! by the simulator's own geometry.
+//! the way, a dead end to back out of, a U-turn in a corridor, the paper's almost-closed
+//! 0.98 m door (Table III) — to the goal, with no contact by the simulator's own geometry.
 
 use serde_json::Value;
 use serp_tests::demo::{demo, tail};
@@ -106,4 +106,9 @@ fn the_dead_end_is_backed_out_of() {
 fn the_u_turn_turns_round_in_the_corridor() {
     let run = drive("u_turn.toml", [3.0, 0.0, PI]);
     assert!(reversed(&run.stdout), "{}", run.context);
+}
+
+#[test]
+fn the_almost_closed_door_of_table_iii_is_passed() {
+    drive("almost_closed_door.toml", [6.5, 0.0, 0.0]);
 }

@@ -8,10 +8,12 @@
 //! |---|---|---|
 //! | AD stalled (loss fell < 2 % over the AD epochs since the last IL) *and* the last IL already applied this failure's rule | reset to a distant point | kept |
 //! | stationary, held back (clearance ≥ ½·d_max: the clearance reward outweighs progress) | η ↓, d_max ↓, p_v ↑ | γ ↓, β ↑, ω ↑ |
-//! | stationary, wedged (clearance < ½·d_max: tracking pulls into the obstruction) | q_s ↓, p_v ↓, η ↑ | α ↓, β ↓, γ ↑ |
+//! | stationary, wedged (clearance < ½·d_max: tracking pulls into the obstruction, or the passage is narrower than the d_min margin allows) | q_s ↓, p_v ↓, η ↑, d_min ↓ | α ↓, β ↓, γ ↑ |
 //! | stationary again after the last IL applied one of those two, not after both | the other one | the other one |
 //! | collision or clearance below the minimum | η ↑, d_min ↑, q_s ↓ | γ ↑, α ↓ |
+//! | no progress (moving back and forth, not closer) | q_s ↓, p_v ↑, d_min ↓ | α ↓, β ↑, ω ↑ |
 //! | goal timeout (moving, not arriving) | p_v ↑, η ↓ | β ↑, ω ↑ |
+//! | no global path (reported by the global layer, which lowers its own margin) | — | — |
 //! | target missing | q_s ↑ | α ↑, ω ↑ |
 //!
 //! Each arrow is one factor of [`RULE_FACTOR`] (at most `step_max`). The wedged row is the
@@ -322,8 +324,9 @@ const HELD_BACK: &str = "stationary with clearance to spare: the clearance rewar
                          and omega up)";
 
 /// Reason of the "wedged" stall rule.
-const WEDGED: &str = "stationary, wedged at an obstruction: loosen tracking (q_s, p_v down) \
-                      and reward clearance (eta up; loss: alpha, beta down, gamma up)";
+const WEDGED: &str = "stationary, wedged at an obstruction: loosen tracking (q_s, p_v down), \
+                      reward clearance (eta up) and narrow the d_min margin (loss: alpha, beta \
+                      down, gamma up)";
 
 /// The stall rule: held back or wedged.
 fn stall_moves(held_back: bool) -> Moves {
@@ -334,7 +337,7 @@ fn stall_moves(held_back: bool) -> Moves {
             reason: HELD_BACK,
         },
         false => Moves {
-            params: [-1.0, -1.0, 1.0, 0.0, 0.0],
+            params: [-1.0, -1.0, 1.0, 0.0, -1.0],
             weights: [-1.0, -1.0, 1.0, 0.0],
             reason: WEDGED,
         },
@@ -380,6 +383,18 @@ fn rule(ctx: &AdvisorContext) -> Advice {
             weights: [-1.0, 0.0, 1.0, 0.0],
             reason: "too close to an obstacle: raise eta and the d_min margin, lower q_s \
                      (loss: gamma up, alpha down)",
+        },
+        FailureKind::NoProgress => Moves {
+            params: [-1.0, 1.0, 0.0, 0.0, -1.0],
+            weights: [-1.0, 1.0, 0.0, 1.0],
+            reason: "moving without getting closer (oscillating before a passage): lower q_s \
+                     and the d_min margin, raise p_v (loss: alpha down, beta and omega up)",
+        },
+        FailureKind::NoGlobalPath => Moves {
+            params: [0.0; 5],
+            weights: [0.0; 4],
+            reason: "no global path: the MPC's weights cannot help; the global layer lowers \
+                     its clearance margin",
         },
         FailureKind::GoalTimeout => Moves {
             params: [0.0, 1.0, -1.0, 0.0, 0.0],

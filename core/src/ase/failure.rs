@@ -9,7 +9,13 @@
 //!   was for `stall_time` and its mean (signed) speed over that time is below `stall_speed`
 //!   — a robot dithering back and forth in front of a gap gets nowhere even though its
 //!   speed is never zero for long;
+//! - **no progress** (oscillation): with a goal active, the robot gets less than
+//!   `progress_dist` closer to it than its best so far within `progress_time` — it moves
+//!   (so it is not stationary) but back and forth, or round, getting nowhere;
 //! - **goal timeout**: a local goal is not reached within `goal_time`.
+//!
+//! One more kind is not detected here but reported by the global layer: **no global path**,
+//! when the planner finds no way to the goal for the footprint and its clearance margin.
 //!
 //! An attempt that begins too close to an obstacle (a retry from where the last one stopped
 //! in contact) is given the chance to get clear: until its clearance first reaches
@@ -44,6 +50,10 @@ pub struct FailureThresholds {
     pub stall_dist: f64,
     /// Clearance below which a tick is a near collision [m].
     pub clear_min: f64,
+    /// Window within which the goal must be approached by `progress_dist` [s].
+    pub progress_time: f64,
+    /// Progress towards the goal required within `progress_time` [m].
+    pub progress_dist: f64,
 }
 
 impl From<&AseParams> for FailureThresholds {
@@ -54,6 +64,8 @@ impl From<&AseParams> for FailureThresholds {
             stall_speed: p.stall_speed,
             stall_dist: p.stall_dist,
             clear_min: p.clear_min,
+            progress_time: p.progress_time,
+            progress_dist: p.progress_dist,
         }
     }
 }
@@ -102,8 +114,12 @@ pub enum FailureKind {
     TargetMissing,
     /// Prolonged standing still with a goal active.
     Stationary,
+    /// Moving without getting closer to the goal (oscillation).
+    NoProgress,
     /// The local goal was not reached within its time limit.
     GoalTimeout,
+    /// The global planner found no way to the goal (reported by the global layer).
+    NoGlobalPath,
 }
 
 impl FailureKind {
@@ -114,7 +130,9 @@ impl FailureKind {
             FailureKind::Clearance => "clearance",
             FailureKind::TargetMissing => "target missing",
             FailureKind::Stationary => "stationary",
+            FailureKind::NoProgress => "no progress",
             FailureKind::GoalTimeout => "goal timeout",
+            FailureKind::NoGlobalPath => "no global path",
         }
     }
 }
@@ -229,6 +247,8 @@ pub struct FailureDetector {
     len: usize,
     /// When the current goal became active.
     goal_since: Option<f64>,
+    /// The closest the robot has come to the goal by `progress_dist` steps [m], and when.
+    best: Option<(f64, f64)>,
     /// The tick at which the robot last moved (left the `stall_dist` disc around the
     /// previous such tick).
     moved: Option<Tick>,
@@ -256,6 +276,7 @@ impl FailureDetector {
             next: 0,
             len: 0,
             goal_since: None,
+            best: None,
             moved: None,
             speed_sum: (0.0, 0),
             entry_clearance: None,
@@ -283,6 +304,7 @@ impl FailureDetector {
         self.next = 0;
         self.len = 0;
         self.goal_since = None;
+        self.best = None;
         self.moved = None;
         self.speed_sum = (0.0, 0);
         self.entry_clearance = None;
@@ -367,6 +389,18 @@ impl FailureDetector {
             (Some(_), None) => Some(s.time),
             (Some(_), since) => since,
         };
+        let step = self.thresholds.progress_dist;
+        self.best = match (s.goal_distance, self.best) {
+            (None, _) => None,
+            (Some(d), Some((best, _))) if d <= best - step => Some((d, s.time)),
+            (Some(d), None) => Some((d, s.time)),
+            (Some(_), kept) => kept,
+        };
+    }
+
+    /// Time since the robot last came `progress_dist` closer to the goal [s].
+    fn without_progress(&self, now: f64) -> f64 {
+        self.best.map_or(0.0, |(_, since)| now - since)
     }
 
     /// Restarts the stall clock and the speed sum whenever the robot has left the spot
@@ -417,6 +451,8 @@ impl FailureDetector {
             && self.mean_speed().abs() < t.stall_speed
         {
             Some(FailureKind::Stationary)
+        } else if goal && self.without_progress(s.time) > t.progress_time {
+            Some(FailureKind::NoProgress)
         } else if goal && self.goal_elapsed(s.time) > t.goal_time {
             Some(FailureKind::GoalTimeout)
         } else {
@@ -450,6 +486,8 @@ fn check_thresholds(t: &FailureThresholds) -> Result<(), DetectorError> {
         ("stall_speed", t.stall_speed),
         ("stall_dist", t.stall_dist),
         ("clear_min", t.clear_min),
+        ("progress_time", t.progress_time),
+        ("progress_dist", t.progress_dist),
     ];
     match values.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
         Some((name, _)) => Err(DetectorError::Threshold(name)),
@@ -520,6 +558,31 @@ mod tests {
             }
         }
         None
+    }
+
+    #[test]
+    fn dithering_back_and_forth_is_no_progress_and_slow_progress_is_not() {
+        // ±0.4 m around x = 2 at 0.5 m/s: never stationary (it leaves the 0.15 m disc every
+        // ~0.3 s), never closer to the goal than at the start by 0.5 m.
+        let mut d = FailureDetector::new(FailureThresholds::default(), 32).unwrap();
+        let t = FailureThresholds::default();
+        let swing =
+            |i: usize| 2.0 + 0.4 * (i as f64 * DT * 0.5 / 0.4 * std::f64::consts::FRAC_PI_2).sin();
+        let dither = (0..600).map(|i| sample(i, swing(i), 0.5));
+        let mut kind = None;
+        let mut at = 0.0;
+        for s in dither {
+            if let Some(f) = d.observe(&s).unwrap() {
+                (kind, at) = (Some(f.kind), s.time);
+                break;
+            }
+        }
+        assert_eq!(kind, Some(FailureKind::NoProgress));
+        assert!(at > t.progress_time && at < t.progress_time + 2.0, "{at}");
+        // 0.1 m/s straight at the goal: 3 m per 30 s window.
+        let mut d = FailureDetector::new(FailureThresholds::default(), 32).unwrap();
+        let slow = (0..900).map(|i| sample(i, i as f64 * DT * 0.1, 0.1));
+        assert_eq!(run(&mut d, slow), None);
     }
 
     #[test]

@@ -8,6 +8,8 @@
 //!   verified → done, `Y` epochs → exhausted (global replanning takes over).
 //! - [`advisor`]: the [`Advisor`] trait, the rule-based [`OfflineAdvisor`] and
 //!   [`validate_advice`](advisor::validate_advice), which keeps any advisor's values in bounds.
+//! - [`margin`]: ASE on the global layer, the planner's clearance margin lowered step by step
+//!   when no path is found ([`MarginLadder`]); [`Layer`] says which layer an episode changed.
 //!
 //! Retries belong to the caller (the daemon drives the robot again, experiments re-run the
 //! closed loop). Nothing here does I/O.
@@ -16,6 +18,7 @@ pub mod advisor;
 pub mod episode;
 pub mod epochs;
 pub mod failure;
+pub mod margin;
 
 pub use advisor::{Advice, AdviceError, Advisor, AdvisorContext, AdvisorError, OfflineAdvisor};
 pub use epochs::{
@@ -23,6 +26,7 @@ pub use epochs::{
     Outcome, Status,
 };
 pub use failure::{Failure, FailureContext, FailureDetector, FailureKind, FailureThresholds};
+pub use margin::{Layer, MarginLadder};
 
 use crate::params::{ParamError, ParamId, PlannerParams};
 use crate::sensitivity::LossWeights;

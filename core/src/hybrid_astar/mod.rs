@@ -34,6 +34,7 @@ pub mod reeds_shepp;
 mod search;
 
 use crate::distance_field::DistanceField;
+use crate::footprint::Footprint;
 use crate::global_path::{ConfigError, GridPlanner, OccupancyGrid, PlanError, PlannerConfig};
 use crate::kinematics::{Kinematics, Pose};
 use crate::vehicle::VehicleProfile;
@@ -367,11 +368,7 @@ impl FootprintPlanner {
         config: HybridConfig,
     ) -> Result<Self, ConfigError> {
         config.validate()?;
-        let footprint = profile.footprint().map_err(|e| ConfigError {
-            what: e.field,
-            value: e.value,
-            expected: "a valid footprint dimension",
-        })?;
+        let footprint = footprint_of(profile)?;
         let checker = FootprintChecker::new(footprint);
         let engine = match profile.kinematics {
             Kinematics::Bicycle { .. } => {
@@ -393,6 +390,19 @@ impl FootprintPlanner {
             config,
             engine,
         })
+    }
+
+    /// Plans for `profile` from the next plan on — the same robot grown by another
+    /// clearance margin (the kinematics and the grid must not change): a new footprint for
+    /// the checker, a new inflation radius for the diff-drive grid search. Nothing is
+    /// reallocated. On error the planner is unchanged.
+    pub fn set_profile(&mut self, profile: &VehicleProfile) -> Result<(), ConfigError> {
+        let footprint = footprint_of(profile)?;
+        if let Engine::Grid { planner, .. } = &mut self.engine {
+            planner.set_inflation_radius(0.5 * profile.width + self.config.diff_margin)?;
+        }
+        self.checker = FootprintChecker::new(footprint);
+        Ok(())
     }
 
     /// The footprint queries this planner uses (for checking its paths).
@@ -461,6 +471,15 @@ impl FootprintPlanner {
         summary.points = out.len();
         Ok(summary)
     }
+}
+
+/// The footprint of `profile`, or the dimension that makes it invalid.
+fn footprint_of(profile: &VehicleProfile) -> Result<Footprint, ConfigError> {
+    profile.footprint().map_err(|e| ConfigError {
+        what: e.field,
+        value: e.value,
+        expected: "a valid footprint dimension",
+    })
 }
 
 /// Diff-drive: the grid planner's polyline sampled every `step` metres with the heading

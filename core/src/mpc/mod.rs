@@ -14,7 +14,8 @@
 //!
 //! linearised around the previous pass (first pass: the previous tick's plan shifted one step,
 //! rolled out on the exact model). `dist_{h,i}` is the exact signed distance from obstacle point
-//! i to the footprint, linearised in the pose; only the K nearest points of each step enter.
+//! i to the footprint, linearised in the pose; only K points of each step enter, the nearest
+//! on either side of the footprint (see `obstacles`).
 //!
 //! The clearance d_h is thus at most the smallest distance of step h, and the reward −η d_h
 //! pushes the robot away from its nearest obstacle (up to d_max). The footprint must keep
@@ -265,6 +266,8 @@ pub struct Mpc {
     data: QpData,
     lin: Linearisation,
     near: Vec<NearPoint>,
+    /// Scratch for the obstacle choice of one step (K).
+    spare: Vec<NearPoint>,
     detour: detour::Detour,
     window: Vec<RefPoint>,
     reference: Vec<RefPoint>,
@@ -304,6 +307,7 @@ impl Mpc {
                 clearance: vec![0.0; t],
             },
             near: vec![NearPoint::default(); t * layout.k],
+            spare: vec![NearPoint::default(); layout.k],
             detour: detour::Detour::new(WINDOW_HORIZONS * t),
             window: Vec::with_capacity(WINDOW_HORIZONS * t),
             reference: vec![RefPoint::default(); t],
@@ -582,7 +586,8 @@ impl Mpc {
         let (l, k) = (&self.layout, self.layout.k);
         let pose = self.lin.states[p];
         let near = &mut self.near[(p - 1) * k..p * k];
-        let count = obstacles::nearest(&self.robot.footprint, pose, obstacles, near);
+        let footprint = &self.robot.footprint;
+        let count = obstacles::nearest(footprint, pose, obstacles, near, &mut self.spare);
         let sv = pose.to_vector();
         for (i, point) in near.iter_mut().enumerate() {
             if i >= count {

@@ -5,8 +5,8 @@
 //! scan rate, and each scan is folded into the occupancy grid
 //! ([`OccupancyGrid::integrate_scan`]) and becomes the MPC's obstacle points (world frame,
 //! as serpd's control loop transforms the perception feed's); the footprint-aware planner
-//! ([`FootprintPlanner`], diff-drive: grid A* on the grid inflated by the profile's
-//! `inflation`) plans from the robot's pose to the goal at once, then every
+//! ([`FootprintPlanner`], diff-drive: grid A* on the grid inflated by half the width plus
+//! the profile's `plan_margin`) plans from the robot's pose to the goal at once, then every
 //! `replan_period` and at the next scan whenever the map blocks the path ahead; the plan
 //! goes to a [`SegmentTracker`], whose reference the [`Mpc`] tracks; local replanning
 //! ([`Recovery`]) watches every tick. The vehicle is the simulator's plant (its actuator
@@ -202,7 +202,7 @@ impl Stack {
         // Diff-drive: grid A* keeps half the width plus the margin clear, as serpd's
         // navigator's grown profile does.
         let mut config = HybridConfig::for_profile(vehicle);
-        config.diff_margin = (profile.inflation - 0.5 * vehicle.width).max(0.0);
+        config.diff_margin = profile.params.plan_margin;
         let planner =
             FootprintPlanner::new(&map, vehicle, config).map_err(|e| format!("planner: {e}"))?;
         let robot = vehicle.robot_model().map_err(|e| e.to_string())?;
@@ -222,7 +222,7 @@ impl Stack {
             path: Vec::with_capacity(MAX_PATH_POINTS),
             tracker: None,
             sensor: Sensor::new(profile.params.max_points, profile.range),
-            reference: vec![RefPoint::default(); profile.params.horizon],
+            reference: vec![RefPoint::default(); mpc.reference_capacity()],
             mpc,
             recovery,
             last_control: Control::default(),
@@ -309,7 +309,8 @@ impl Stack {
     }
 
     /// Whether the map now blocks the path ahead of `pose`: a path point nearer than the
-    /// inflation (less a cell, so that noise at the edge does not count) to an occupied cell.
+    /// half-width the planner keeps clear (less a cell, so that noise at the edge does not
+    /// count) to an occupied cell.
     fn blocked(&mut self, pose: Pose) -> bool {
         if self.path.is_empty() {
             return false;
@@ -320,7 +321,8 @@ impl Stack {
         let nearest = (0..self.path.len())
             .min_by(|&a, &b| distance(&self.path[a]).total_cmp(&distance(&self.path[b])))
             .unwrap_or(0);
-        let limit = self.profile.inflation - self.profile.resolution;
+        let half_width = 0.5 * self.profile.vehicle.width;
+        let limit = half_width + self.profile.params.plan_margin - self.profile.resolution;
         self.path[nearest..].iter().any(|p| {
             let cell = self.grid.world_to_cell(Vector2::new(p.pose.x, p.pose.y));
             cell.and_then(|c| self.field.distance(c))
@@ -395,26 +397,8 @@ impl Stack {
         };
         let control = match self.mpc.step(&input) {
             Ok(plan) => plan.control,
-            Err(e) => {
-                if std::env::var("BARN_DEBUG").is_ok() {
-                    eprintln!("t={t:.2} MPC error {:?}", e.kind);
-                }
-                e.stop
-            }
+            Err(e) => e.stop,
         };
-        if std::env::var("BARN_DEBUG").is_ok() {
-            let c = scan_clearance(&self.footprint, &self.seen, pose);
-            eprintln!(
-                "t={t:.2} v={speed:.2} cmd=({:.2},{:.2}) seen={} obs={} clr={c:.3} ref0=({:.2},{:.2},{:.2})",
-                control.v,
-                control.steer,
-                self.seen.len(),
-                obstacles.len(),
-                self.reference[0].pose.x,
-                self.reference[0].pose.y,
-                self.reference[0].v
-            );
-        }
         let sample = Sample {
             time: t,
             pose,

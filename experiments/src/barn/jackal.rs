@@ -27,9 +27,6 @@ pub struct JackalProfile {
     pub range: f64,
     /// Occupancy-grid cell side [m].
     pub resolution: f64,
-    /// Half-width the global path keeps clear [m] (the daemon's `map.inflation`; at least
-    /// half the robot's width, which leaves 1.5 cm of margin for BARN's narrowest gaps).
-    pub inflation: f64,
     /// Global replanning period [s] (the daemon's `control.replan_period`); a path that
     /// the map blocks is replanned at the next scan.
     pub replan_period: f64,
@@ -69,7 +66,6 @@ impl Default for JackalProfile {
             scan_rate: 10.0,
             range: 8.0,
             resolution: 0.05,
-            inflation: 0.23,
             replan_period: 1.0,
             control_rate: 50.0,
             ref_speed: 1.5,
@@ -80,14 +76,18 @@ impl Default for JackalProfile {
 
 /// The table's defaults with the Jackal's changes: the MPC takes the 20 nearest obstacle
 /// points per horizon step of at most 128 (a post 0.3 m away returns a dozen rays, so 10
-/// covered only the nearest post of a gap); a stall is 2 s (a run lasts 5–15 s); a near
-/// collision is a clearance under 1 cm (at 5 cm the failure's stop fired at speed in gaps
-/// the MPC was steering through, and braking straight from 1.5 m/s ran into the post).
+/// covered only the nearest post of a gap); it keeps d_min = 5 cm and the global path 1.5 cm
+/// beyond the footprint (`NAV_MARGIN`), which BARN's narrowest gaps leave; a stall is 2 s
+/// (a run lasts 5–15 s); a near collision is a clearance under 1 cm (at 5 cm the failure's
+/// stop fired at speed in gaps the MPC was steering through, and braking straight from
+/// 1.5 m/s ran into the post).
 fn params() -> PlannerParams {
     let defaults = PlannerParams::default();
     PlannerParams {
         points_per_step: 20,
         max_points: 128,
+        d_min: 0.05,
+        plan_margin: 0.015,
         ase: AseParams {
             stall_time: 2.0,
             clear_min: 0.01,
