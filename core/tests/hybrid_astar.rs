@@ -379,3 +379,53 @@ fn planning_does_not_allocate() {
         assert_eq!(allocations, 0, "plan allocated");
     }
 }
+
+/// ASE's global layer on a 0.85 m door: the Hunter grown by the default 8 cm margin
+/// (0.905 m) finds no way through the door's cells; walking down the margin ladder,
+/// `set_profile` regrows the same planner until one fits, and that path clears the door with
+/// the exact footprint; setting the nominal margin back refuses the door again. The
+/// diff-drive robot's grid search changes its inflation radius the same way: the exact
+/// footprint passes, grown by 25 cm (0.93 m) it does not.
+#[test]
+fn lowering_the_margin_down_the_ladder_opens_a_door_the_nominal_margin_closes() {
+    use serp_core::ase::MarginLadder;
+    use serp_core::params::ParamId;
+    let grid = map(
+        12.0,
+        6.0,
+        &[Rect(0.5, 1.6, 11.5, 4.4)],
+        &[Rect(6.0, 1.6, 6.2, 2.575), Rect(6.0, 3.425, 6.2, 4.4)],
+    );
+    let (start, goal) = (Pose::new(2.0, 3.0, 0.0), to(10.0, 3.0, Some(0.0)));
+    let nominal = ParamId::PlanMargin.spec().default;
+    let mut out = Vec::with_capacity(4000);
+    let robot = hunter();
+    let config = HybridConfig::for_profile(&robot);
+    let mut planner = FootprintPlanner::new(&grid, &robot.grown(nominal), config).unwrap();
+    let first = planner.plan(&grid, start, goal, &mut out);
+    assert!(
+        matches!(first, Err(HybridError::NoWayThrough { .. })),
+        "{first:?}"
+    );
+    let found = MarginLadder::below(nominal).find(|&m| {
+        planner.set_profile(&robot.grown(m)).unwrap();
+        planner.plan(&grid, start, goal, &mut out).is_ok()
+    });
+    let m = found.expect("a margin down to the floor fits");
+    assert!(m < nominal && m >= ParamId::PlanMargin.spec().min, "{m}");
+    let squares = occupied_squares(&grid);
+    let fp = robot.footprint().unwrap();
+    assert!(out.iter().all(|p| !collides(&grid, &squares, &fp, p.pose)));
+    planner.set_profile(&robot.grown(nominal)).unwrap();
+    assert!(planner.plan(&grid, start, goal, &mut out).is_err());
+
+    let diff = small_diff();
+    let mut config = HybridConfig::for_profile(&diff);
+    config.diff_margin = 0.0;
+    let mut planner = FootprintPlanner::new(&grid, &diff, config).unwrap();
+    assert!(planner.plan(&grid, start, goal, &mut out).is_ok());
+    planner.set_profile(&diff.grown(0.25)).unwrap();
+    assert!(planner.plan(&grid, start, goal, &mut out).is_err());
+    planner.set_profile(&diff).unwrap();
+    assert!(planner.plan(&grid, start, goal, &mut out).is_ok());
+}
