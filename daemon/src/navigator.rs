@@ -33,7 +33,7 @@ use crate::nav_outcome::{Outcome, Reason, plan_reason};
 use crate::recovery::EpisodeReport;
 use crate::state::{ActiveGoal, Goal, Shared};
 use nalgebra::Vector2;
-use serp_core::ase::MarginLadder;
+use serp_core::ase::{MarginLadder, Tunables};
 use serp_core::global_path::{ConfigError, OccupancyGrid};
 use serp_core::hybrid_astar::{self, FootprintPlanner, HybridConfig, HybridError, PathPoint};
 use serp_core::kinematics::{Kinematics, Pose};
@@ -278,7 +278,8 @@ impl Navigator {
         {
             self.lowered_from.get_or_insert(from);
         }
-        let report = EpisodeReport::global(goal, start, &why, [from, to], planned.is_ok());
+        let initial = Tunables::of(&self.shared.params.get());
+        let report = EpisodeReport::global(goal, start, initial, &why, [from, to], planned.is_ok());
         let text = report.global_text();
         self.shared.ase.record(report);
         self.shared

@@ -132,9 +132,17 @@ pub struct EpisodeReport {
 }
 
 impl EpisodeReport {
-    /// An episode of the global layer for `goal`, from `pose`: no path because of `why`
-    /// with the margin `margins[0]`; `found` with `margins[1]` (else that was the last tried).
-    pub fn global(goal: Goal, pose: Pose, why: &str, margins: [f64; 2], found: bool) -> Self {
+    /// An episode of the global layer for `goal`, from `pose`, with the MPC's parameters
+    /// `initial` in force (unchanged by it): no path because of `why` with the margin
+    /// `margins[0]`; `found` with `margins[1]` (else that was the last tried).
+    pub fn global(
+        goal: Goal,
+        pose: Pose,
+        initial: Tunables,
+        why: &str,
+        margins: [f64; 2],
+        found: bool,
+    ) -> Self {
         EpisodeReport {
             started: crate::dump::rfc3339(SystemTime::now()),
             goal,
@@ -143,7 +151,7 @@ impl EpisodeReport {
             scene: None,
             captioner: None,
             recalled: None,
-            initial: Tunables::default(),
+            initial,
             epochs: Vec::new(),
             end: if found {
                 EpisodeEnd::Verified
@@ -889,6 +897,31 @@ mod tests {
         y: 0.0,
         yaw: None,
     };
+
+    #[test]
+    fn a_global_episode_names_its_layer_and_margins_and_fits_a_statustext() {
+        let goal = Goal {
+            x: 6.5,
+            y: 0.0,
+            yaw: None,
+        };
+        let p = Tunables::of(&PlannerParams::default());
+        let found = EpisodeReport::global(goal, Pose::default(), p, "no way", [0.08, 0.024], true);
+        assert_eq!(
+            (found.layer, found.end.clone()),
+            (Layer::Global, EpisodeEnd::Verified)
+        );
+        assert_eq!(found.plan_margin, Some([0.08, 0.024]));
+        assert_eq!(found.initial, p);
+        assert!(found.failure.starts_with("no global path: no way"));
+        let text = found.global_text();
+        assert_eq!(text, "ASE global: margin 0.080->0.024 m, path found");
+        let lost = EpisodeReport::global(goal, Pose::default(), p, "no way", [0.08, 0.01], false);
+        assert_eq!(lost.end, EpisodeEnd::Exhausted);
+        assert!(lost.global_text().len() <= STATUSTEXT_LEN);
+        let json = serde_json::to_value(&lost).unwrap();
+        assert_eq!(json["layer"], "global");
+    }
 
     /// An MPC solved once for a robot at the origin heading to `GOAL`.
     fn solved_mpc(params: PlannerParams) -> Mpc {
