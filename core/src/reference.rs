@@ -413,6 +413,21 @@ impl SegmentTracker {
         self.tracking = true;
     }
 
+    /// The point `back` [m] behind the path's point `ahead` [m] on from the last projection
+    /// (at most the current stretch's end), along the robot's heading there: the path's line
+    /// where it leads next, extended back past the robot. A robot backing up before a retry
+    /// rejoins that line; a path replanned from where the robot stalled starts at its stalled
+    /// heading, so the line is taken where the path has left that heading behind.
+    pub fn line_behind(&self, ahead: f64, back: f64) -> Vector2<f64> {
+        let pieces = self.stretches[self.current].pieces();
+        let (i, t) = self
+            .line
+            .locate((self.progress + ahead).min(self.stretch_end()), pieces);
+        let turn = wrap_angle(self.headings[i + 1] - self.headings[i]);
+        let (s, c) = (self.headings[i] + turn * t).sin_cos();
+        self.line.point(i, t) - Vector2::new(c, s) * back
+    }
+
     /// Arc length at the end of the current stretch [m].
     fn stretch_end(&self) -> f64 {
         self.line.arc[self.stretches[self.current].pieces.1]
@@ -531,6 +546,27 @@ mod tests {
         assert_eq!(out[9].v, 0.0);
         assert!(out[9].pose.x.abs() < 1e-9 && (out[9].pose.y - 0.3).abs() < 1e-9);
         assert!(tracker.on_last_stretch() && tracker.remaining() < 0.31);
+    }
+
+    #[test]
+    fn the_line_behind_extends_the_path_where_it_leads() {
+        let mut tracker = SegmentTracker::new(&forward_then_reverse()).unwrap();
+        let mut out = [RefPoint::default(); 10];
+        tracker.reference(Pose::new(1.0, 0.05, 0.0), 0.8, 0.8, 0.5, 0.1, &mut out);
+        let near = |p: Vector2<f64>, x: f64, y: f64| (p.x - x).abs() + (p.y - y).abs() < 1e-9;
+        assert!(near(tracker.line_behind(1.0, 3.0), -1.0, 0.0));
+        // Ahead is clamped at the cusp; back may pass the path's start.
+        assert!(near(tracker.line_behind(9.0, 4.0), -1.0, 0.0));
+        // On the reverse stretch the robot faces away from the motion: "behind" is along
+        // the motion, ahead of the reverse's start point.
+        tracker.reference(Pose::new(2.9, 0.01, 0.0), 0.0, 0.8, 0.5, 0.1, &mut out);
+        assert_eq!(tracker.direction(), Direction::Reverse);
+        let facing = 0.3f64.atan2(-3.0) + std::f64::consts::PI;
+        let p = tracker.line_behind(0.0, 1.0);
+        let from_cusp = (p - Vector2::new(3.0, 0.0)).norm();
+        let away = wrap_angle(p.y.atan2(p.x - 3.0) - facing - std::f64::consts::PI);
+        assert!(away.abs() < 0.05, "{p:?}");
+        assert!((from_cusp - 1.1).abs() < 0.15, "{p:?}");
     }
 
     #[test]

@@ -42,6 +42,7 @@
 //! rate = 50.0                       # control-loop rate [Hz]
 //! ref_speed = 0.8                   # cruise speed along the path [m/s]
 //! goal_tolerance = 0.3              # goal reached within this distance [m]
+//! yaw_tolerance = 0.25              # ... and, for a goal with a heading, within this of it [rad]
 //! replan_period = 1.0               # [s] global path refresh
 //!
 //! [operator]                        # the ground-station link (README: Security)
@@ -228,6 +229,10 @@ pub struct ControlConfig {
     pub ref_speed: f64,
     /// Goal reached within this distance [m].
     pub goal_tolerance: f64,
+    /// A goal with a heading is reached within `goal_tolerance` and this much of the heading
+    /// [rad] — or, failing the heading, once the robot has stopped there (at the end of its
+    /// path: a car cannot turn on the spot, so that is the best it can do).
+    pub yaw_tolerance: f64,
     /// Global path refresh period [s].
     pub replan_period: f64,
 }
@@ -425,6 +430,7 @@ impl Default for ControlConfig {
             rate: 50.0,
             ref_speed: 0.8,
             goal_tolerance: 0.3,
+            yaw_tolerance: 0.25,
             replan_period: 1.0,
         }
     }
@@ -737,6 +743,7 @@ impl Config {
             ));
         }
         positive("control.goal_tolerance", c.goal_tolerance)?;
+        positive("control.yaw_tolerance", c.yaw_tolerance)?;
         positive("control.replan_period", c.replan_period)
     }
 

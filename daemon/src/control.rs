@@ -33,8 +33,8 @@ use nalgebra::Vector2;
 use serp_core::ase::failure::Sample;
 use serp_core::closed_loop::Sensor;
 use serp_core::footprint::Footprint;
-use serp_core::kinematics::{Control, Pose};
-use serp_core::mpc::{ConfigError, Mpc, RefPoint, RobotModel, StepInput};
+use serp_core::kinematics::{Control, Pose, wrap_angle};
+use serp_core::mpc::{ConfigError, Mpc, Plan, RefPoint, RobotModel, StepInput};
 use serp_core::reference::SegmentTracker;
 use serp_hal::base::{Base, Feedback};
 use serp_hal::perception::MAX_POINTS;
@@ -45,6 +45,14 @@ use tokio::time::{Instant, MissedTickBehavior, interval};
 
 /// Samples kept for the tick-time and wake-up-lateness percentiles.
 const TIMING_WINDOW: usize = 512;
+
+/// Below this speed [m/s] a robot within the goal's radius but not yet facing its heading
+/// counts as arrived: the path ends there, it will turn no further.
+const ARRIVED_SPEED: f64 = 0.02;
+
+/// How far ahead of the robot the path's line is taken for a reverse before a retry to
+/// rejoin [m]: about a car's length, where a stalled robot's front meets what stopped it.
+const BACKUP_LINE_AHEAD: f64 = 1.0;
 
 /// Where the pose comes from: the last perception frame and when it arrived.
 #[derive(Clone, Copy, Debug)]
@@ -385,9 +393,7 @@ impl<B: Base> ControlLoop<B> {
             return stop;
         };
         let to_goal = (pose.x - goal.x).hypot(pose.y - goal.y);
-        // A path that passes the goal before its last stretch (a manoeuvre) is driven on.
-        let last_stretch = self.tracker.as_ref().is_none_or(|t| t.on_last_stretch());
-        if to_goal <= self.config.goal_tolerance && last_stretch {
+        if to_goal <= self.config.goal_tolerance && self.arrived(pose, speed, goal.yaw) {
             self.recovery.arrived(&self.shared);
             self.end_goal(Outcome::REACHED, Some(pose));
             return stop;
@@ -403,9 +409,11 @@ impl<B: Base> ControlLoop<B> {
         let params = *self.mpc.params();
         let (footprint, world) = (&self.robot.footprint, &self.world);
         let clearance = |p: Pose| footprint_clearance(footprint, world, p);
-        if let Some(reverse) = self
-            .recovery
-            .backing_up(&self.shared, pose, clearance, &params)
+        let tracker = self.tracker.as_ref();
+        let path_behind = |back| tracker.map(|t| t.line_behind(BACKUP_LINE_AHEAD, back));
+        if let Some(reverse) =
+            self.recovery
+                .backing_up(&self.shared, pose, clearance, path_behind, &params)
         {
             return reverse;
         }
@@ -447,6 +455,17 @@ impl<B: Base> ControlLoop<B> {
         }
     }
 
+    /// Whether the robot, within the goal's radius at `pose` driving at `speed` [m/s], has
+    /// arrived: on the path's last stretch (a path that passes the goal before, in a
+    /// manoeuvre, is driven on) and facing the goal's `yaw` [rad] within the tolerance — or,
+    /// failing the heading, stopped at the path's end (the best a car can do there).
+    fn arrived(&self, pose: Pose, speed: f64, yaw: Option<f64>) -> bool {
+        let last_stretch = self.tracker.as_ref().is_none_or(|t| t.on_last_stretch());
+        let facing =
+            yaw.is_none_or(|yaw| wrap_angle(pose.theta - yaw).abs() <= self.config.yaw_tolerance);
+        last_stretch && (facing || speed.abs() < ARRIVED_SPEED)
+    }
+
     /// Abandons the goal as recovery's `verdict` says (exhausted at `pose`, or stopped).
     fn give_up(&mut self, verdict: Verdict, pose: Pose) {
         let why = match verdict {
@@ -470,10 +489,10 @@ impl<B: Base> ControlLoop<B> {
             obstacles: seen,
         };
         let began = Instant::now();
-        let result = self
-            .mpc
-            .step(&input)
-            .map(|plan| (plan.control, plan.passes));
+        let result = self.mpc.step(&input).map(|plan| {
+            trace_plan(pose, plan);
+            (plan.control, plan.passes)
+        });
         self.status.solve_ms = began.elapsed().as_secs_f64() * 1e3;
         match result {
             Ok((control, passes)) => {
@@ -541,6 +560,26 @@ impl<B: Base> ControlLoop<B> {
 }
 
 /// Smallest signed distance from `footprint` at `pose` to the `world` points [m].
+/// Logs one tick's plan at debug level (target `serpd::plan`), for tuning in the field: the
+/// pose [m, rad], the command [m/s, rad], the planned clearance and its shortfall below d_min
+/// [m], and the reference's detour [m].
+fn trace_plan(pose: Pose, plan: &Plan) {
+    let least = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let most = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    tracing::debug!(
+        target: "serpd::plan",
+        x = pose.x,
+        y = pose.y,
+        theta = pose.theta,
+        v = plan.control.v,
+        steer = plan.control.steer,
+        clearance = least(&plan.clearance),
+        shortfall = most(&plan.shortfall),
+        detour = plan.detour,
+        iterations = plan.iterations,
+    );
+}
+
 fn footprint_clearance(footprint: &Footprint, world: &[Vector2<f64>], pose: Pose) -> f64 {
     world
         .iter()

@@ -38,7 +38,7 @@ use serp_core::global_path::{ConfigError, OccupancyGrid};
 use serp_core::hybrid_astar::{self, FootprintPlanner, HybridConfig, HybridError, PathPoint};
 use serp_core::kinematics::{Kinematics, Pose};
 use serp_core::params::ParamId;
-use serp_core::reference::SegmentTracker;
+use serp_core::reference::{PathError, SegmentTracker};
 use serp_core::vehicle::VehicleProfile;
 use serp_hal::perception::MAX_POINTS;
 use std::sync::Arc;
@@ -211,14 +211,20 @@ impl Navigator {
         ) {
             planned = self.lower_margin(goal, start, target, planned);
         }
+        let delivered = self.progress.delivered;
         let planned = planned
             .map_err(|e| (plan_reason(&e), e.to_string()))
-            .and_then(|_| {
-                SegmentTracker::new(&self.path)
-                    .map_err(|e| (Reason::PlannerFault, format!("path unusable: {e}")))
+            .and_then(|_| match SegmentTracker::new(&self.path) {
+                // The robot stands on the goal, still turning to its heading: the path in
+                // force takes it there.
+                Err(PathError::TooShort) if delivered => Ok(None),
+                tracker => tracker
+                    .map(Some)
+                    .map_err(|e| (Reason::PlannerFault, format!("path unusable: {e}"))),
             });
         match planned {
-            Ok(tracker) => {
+            Ok(None) => {}
+            Ok(Some(tracker)) => {
                 self.progress = Progress {
                     delivered: true,
                     ..Progress::default()

@@ -40,7 +40,7 @@
 //! ASE thread captions and recalls before the epoch — it sends back the recalled parameters
 //! instead of an epoch when the memory has some — while the loop holds as for any epoch.
 
-use crate::backup::Backup;
+use crate::backup::{Backup, Steering};
 use crate::events::Severity;
 use crate::param_memory::{ParamMemory, Recalled, Scene, footprint_width};
 use crate::state::{Goal, Shared, lock};
@@ -67,6 +67,11 @@ pub const EPISODES_KEPT: usize = 16;
 
 /// How far behind the robot a reverse checks the clearance [m].
 const BEHIND: f64 = 0.1;
+
+/// How much further back along the path's line than the reverse's length its aim point
+/// lies [m]: aiming beyond where it stops, the robot ends heading along the line, not
+/// across it.
+const AIM_LEAD: f64 = 1.0;
 
 /// Ticks of history a failure's context carries (5 s at 50 Hz).
 const HISTORY_TICKS: usize = 250;
@@ -417,6 +422,8 @@ pub struct Recovery {
     /// `ASE_BACKUP_DIST` and `ASE_CLEAR_MIN` [m].
     backup_dist: f64,
     clear_min: f64,
+    /// How the reverse before a retry may steer.
+    steering: Steering,
     /// The reverse before the running retry, while it lasts.
     backup: Option<Backup>,
 }
@@ -444,6 +451,10 @@ impl Recovery {
             pass_dist: mpc.params().ase.pass_dist,
             backup_dist: mpc.params().ase.backup_dist,
             clear_min: mpc.params().ase.clear_min,
+            steering: Steering {
+                kinematics: mpc.robot().kinematics,
+                max_steer: mpc.robot().max_steer,
+            },
             backup: None,
         })
     }
@@ -758,18 +769,22 @@ impl Recovery {
                 FailureKind::Stationary | FailureKind::Collision | FailureKind::Clearance
             )
         });
-        self.backup = (wedged && self.backup_dist > 0.0).then(|| Backup::new(self.backup_dist));
+        self.backup = (wedged && self.backup_dist > 0.0)
+            .then(|| Backup::new(self.backup_dist, self.steering));
         self.detector.begin(params);
     }
 
     /// While the retry's reverse runs, its command at `pose` (`clearance`: the footprint's
-    /// at a pose [m], asked here and [`BEHIND`] further back); `None` when driving normally.
-    /// The stall clock starts when the reverse ends.
+    /// at a pose [m], asked here and [`BEHIND`] further back), steering toward the point
+    /// `path_behind(back)` gives if any: the path's line `back` [m] behind the robot
+    /// (`ASE_BACKUP_DIST` and [`AIM_LEAD`] beyond); `None` when driving normally. The stall
+    /// clock starts when the reverse ends.
     pub fn backing_up(
         &mut self,
         shared: &Shared,
         pose: Pose,
         clearance: impl Fn(Pose) -> f64,
+        path_behind: impl FnOnce(f64) -> Option<Vector2<f64>>,
         params: &PlannerParams,
     ) -> Option<Control> {
         let (now, clear_min) = (self.clock(), self.clear_min);
@@ -777,7 +792,8 @@ impl Recovery {
         let (s, c) = pose.theta.sin_cos();
         let back = Pose::new(pose.x - BEHIND * c, pose.y - BEHIND * s, pose.theta);
         let clearance = (clearance(pose), clearance(back));
-        match backup.command(now, pose, clearance, clear_min) {
+        let aim = path_behind(self.backup_dist + AIM_LEAD);
+        match backup.command(now, pose, clearance, clear_min, aim) {
             Ok(c) => Some(c),
             Err(ended) => {
                 self.backup = None;
@@ -1323,23 +1339,37 @@ mod tests {
             ..
         } = retrying();
         let open = |_: Pose| 1.0;
-        let reverse = recovery.backing_up(&shared, Pose::default(), open, &p0);
+        let reverse = recovery.backing_up(&shared, Pose::default(), open, |_| None, &p0);
         assert!(
             reverse.is_some_and(|c| c.v < 0.0 && c.steer == 0.0),
             "{reverse:?}"
         );
         let half = Pose::new(-0.5, 0.0, 0.0);
-        assert!(recovery.backing_up(&shared, half, open, &p0).is_some());
+        assert!(
+            recovery
+                .backing_up(&shared, half, open, |_| None, &p0)
+                .is_some()
+        );
         let done = Pose::new(-p0.ase.backup_dist, 0.0, 0.0);
-        assert_eq!(recovery.backing_up(&shared, done, open, &p0), None);
-        assert_eq!(recovery.backing_up(&shared, done, open, &p0), None, "once");
+        assert_eq!(
+            recovery.backing_up(&shared, done, open, |_| None, &p0),
+            None
+        );
+        assert_eq!(
+            recovery.backing_up(&shared, done, open, |_| None, &p0),
+            None,
+            "once"
+        );
         // Blocked behind: a second stall's reverse ends at once.
         let later = recovery.clock() + 1.0;
         stall(&mut recovery, &shared, &mut mpc, later);
         assert_eq!(collect(&mut recovery, &shared), Verdict::Drive);
         let wall_behind = |p: Pose| if p.x < 0.0 { 0.01 } else { 0.5 };
         let at = Pose::default();
-        assert_eq!(recovery.backing_up(&shared, at, wall_behind, &p0), None);
+        assert_eq!(
+            recovery.backing_up(&shared, at, wall_behind, |_| None, &p0),
+            None
+        );
     }
 
     #[test]

@@ -29,8 +29,8 @@ pub struct Goal {
     pub x: f64,
     /// Position [m].
     pub y: f64,
-    /// Wanted final heading [rad], if any (reported, not yet enforced: the goal counts as
-    /// reached on position).
+    /// Wanted final heading [rad], if any: the goal is reached within `control.yaw_tolerance`
+    /// of it (or stopped at the path's end).
     pub yaw: Option<f64>,
 }
 

@@ -13,8 +13,9 @@ use std::f64::consts::{FRAC_PI_2, PI};
 /// well; the bound leaves room for ASE's repairs (each epoch 5 s of stall and a reverse).
 const TIMEOUT: f64 = 150.0;
 
-/// Largest difference between the final and the goal heading [rad]: the goal counts as
-/// reached on position (within 0.3 m), so the heading is still settling there.
+/// Largest difference between the final and the goal heading [rad]: serpd counts the goal
+/// reached within 0.25 rad of its heading, or stopped at the path's end short of it (a car
+/// cannot turn on the spot); the report's final pose is a few ticks later.
 const HEADING_SLACK: f64 = 0.5;
 
 /// What a run showed.

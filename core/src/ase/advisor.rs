@@ -7,8 +7,8 @@
 //! | situation | P | loss weights |
 //! |---|---|---|
 //! | AD stalled (loss fell < 2 % over the AD epochs since the last IL) *and* the last IL already applied this failure's rule | reset to a distant point | kept |
-//! | stationary, held back (clearance ≥ ½·d_max: the clearance reward outweighs progress) | η ↓, d_max ↓, p_v ↑ | γ ↓, β ↑, ω ↑ |
-//! | stationary, wedged (clearance < ½·d_max: tracking pulls into the obstruction, or the passage is narrower than the d_min margin allows) | q_s ↓, p_v ↓, η ↑, d_min ↓ | α ↓, β ↓, γ ↑ |
+//! | stationary, held back (clearance ≥ 1.5·d_min: the clearance reward outweighs progress) | η ↓, d_max ↓, p_v ↑ | γ ↓, β ↑, ω ↑ |
+//! | stationary, wedged (clearance < 1.5·d_min: tracking pulls into the obstruction, or the passage is narrower than the d_min margin allows) | q_s ↓, p_v ↓, η ↑, d_min ↓ | α ↓, β ↓, γ ↑ |
 //! | stationary again after the last IL applied one of those two, not after both | the other one | the other one |
 //! | collision or clearance below the minimum | η ↑, d_min ↑, q_s ↓ | γ ↑, α ↓ |
 //! | no progress (moving back and forth, not closer) | q_s ↓, p_v ↑, d_min ↓ | α ↓, β ↑, ω ↑ |
@@ -22,10 +22,17 @@
 //! short of a gap because any clearance below d_max costs more reward than progress gains,
 //! and raising η there makes it worse.
 //!
-//! The clearance test between "held back" and "wedged" is a guess: at a door barely wider
-//! than the robot the frame is close (it looks wedged) while the way ahead is open (it is
-//! held back, and raising η there holds it back harder). So when a stall persists after one
-//! of the two moves, the next IL epoch tries the other before anything else.
+//! The clearance test between "held back" and "wedged" reads what holds the robot: a robot
+//! wedged by the d_min constraint creeps on until its own footprint keeps just d_min (its
+//! clearance then is about d_min), while one that stands clearly farther off is held by the
+//! reward. At a gate a few centimetres wider than the robot plus 2·d_min that is the case:
+//! the reward −η·d turns the plan's last steps across the gap (it keeps the far corner off
+//! the nearer jamb), the robot creeps in at full lock and stalls turned, about 2·d_min from
+//! the frame. There the old test (clearance below ½·d_max reads wedged) raised η and held
+//! it back harder; with the default P a Hunter passed 2 of 18 such gates (0.95–1.0 m, path
+//! 0–2 cm off centre, 1.5 cm point noise) at η = 1 and 16 of 18 at η ≤ 0.3. The test is still
+//! a guess, so when a stall persists after one of the two moves, the next IL epoch tries the
+//! other before anything else.
 //!
 //! Rules come first: a failure's rule is a directed move that usually fixes it at once
 //! (experiments: IL-only succeeds in about two epochs), while a reset is a blind jump. The
@@ -50,9 +57,9 @@ pub const RULE_FACTOR: f64 = 1.5;
 /// last IL epoch.
 pub const AD_STALL_FRACTION: f64 = 0.02;
 
-/// A stall with clearance at least this fraction of d_max is "held back" by the clearance
-/// reward; below it the robot is wedged.
-pub const HELD_BACK_FRACTION: f64 = 0.5;
+/// A stall with clearance at least this multiple of d_min is "held back" by the clearance
+/// reward; below it the robot is wedged (module doc).
+pub const HELD_BACK_FACTOR: f64 = 1.5;
 
 /// Points drawn for a reset.
 pub const RESET_CANDIDATES: usize = 16;
@@ -375,9 +382,7 @@ struct Moves {
 fn rule(ctx: &AdvisorContext) -> Advice {
     let c = &ctx.failure.context;
     let moves = match ctx.failure.kind {
-        FailureKind::Stationary => {
-            stall_moves(c.clearance >= HELD_BACK_FRACTION * ctx.params.d_max)
-        }
+        FailureKind::Stationary => stall_moves(c.clearance >= HELD_BACK_FACTOR * ctx.params.d_min),
         FailureKind::Collision | FailureKind::Clearance => Moves {
             params: [-1.0, 0.0, 1.0, 0.0, 1.0],
             weights: [-1.0, 0.0, 1.0, 0.0],
@@ -578,7 +583,9 @@ mod tests {
         assert!(held.params.eta < p.eta && held.params.d_max < p.d_max);
         assert!(held.params.p_v > p.p_v && held.weights.gamma < 1.0);
         assert!(held.weights.beta > 1.0 && held.weights.omega > 1.0);
-        let wedged = advise(FailureKind::Stationary, 0.2);
+        // d_min 0.1 m: a stall 0.12 m off is wedged, 0.2 m off (a gate's frame) held back.
+        let wedged = advise(FailureKind::Stationary, 0.12);
+        assert_eq!(advise(FailureKind::Stationary, 0.2), held);
         assert!(wedged.params.q_s < p.q_s && wedged.params.p_v < p.p_v);
         assert!(wedged.params.eta > p.eta && wedged.weights.gamma > 1.0);
         assert!(wedged.weights.alpha < 1.0 && wedged.weights.beta < 1.0);
@@ -604,8 +611,8 @@ mod tests {
 
     #[test]
     fn a_stall_that_persists_after_one_stall_rule_gets_the_other_once() {
-        // Clearance 0.2 of d_max 1 reads "wedged"; the wedged rule was applied and failed.
-        let f = failure(FailureKind::Stationary, 0.2);
+        // Clearance 0.12 with d_min 0.1 reads "wedged"; the wedged rule was applied and failed.
+        let f = failure(FailureKind::Stationary, 0.12);
         let mut history = after_rule(&[10.0, 9.0]);
         history[0].reason = WEDGED.into();
         let a = OfflineAdvisor.advise(&context(&f, &history, 8.0)).unwrap();
@@ -615,7 +622,7 @@ mod tests {
         both.extend(after_rule(&[8.0, 7.0]));
         both[3].reason = HELD_BACK.into();
         let a = OfflineAdvisor.advise(&context(&f, &both, 6.0)).unwrap();
-        assert_eq!(a, advise(FailureKind::Stationary, 0.2), "{}", a.reason);
+        assert_eq!(a, advise(FailureKind::Stationary, 0.12), "{}", a.reason);
         // Another failure kind now: its own rule.
         let c = failure(FailureKind::Collision, 0.0);
         let a = OfflineAdvisor.advise(&context(&c, &history, 8.0)).unwrap();
