@@ -165,6 +165,17 @@ impl Drop for JsonChild {
     }
 }
 
+/// A child process killed and reaped when dropped, so a test that fails half-way leaves no
+/// daemon running behind it.
+pub struct KillOnDrop(pub std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// A number field of a JSON line; NaN if it is missing or not a number.
 pub fn field(v: &serde_json::Value, key: &str) -> f64 {
     v[key].as_f64().unwrap_or(f64::NAN)

@@ -516,7 +516,7 @@ fn a_serial_link_resynchronises_and_a_kill_behind_a_stray_header_is_obeyed() {
         ..Setup::default()
     });
     let sim = serp_tests::JsonChild::spawn(sil.simulator());
-    let mut daemon = sil.daemon().spawn().expect("serpd");
+    let daemon = serp_tests::KillOnDrop(sil.daemon().spawn().expect("serpd"));
     let mut decoder = StreamDecoder::new();
     let is_heartbeat = |m: &MavMessage| matches!(m, MavMessage::HEARTBEAT(_));
     assert!(
@@ -529,6 +529,10 @@ fn a_serial_link_resynchronises_and_a_kill_behind_a_stray_header_is_obeyed() {
         .is_some(),
         "no heartbeat on the serial line"
     );
+    // serpd refuses goals until its first perception frame: wait for it, not only the link.
+    sil.until(30.0, "serpd localised", |s| {
+        (s["status"]["localised"] == true).then_some(())
+    });
     let mut gcs = Encoder::new(Sender {
         system_id: 255,
         component_id: 190,
@@ -582,6 +586,5 @@ fn a_serial_link_resynchronises_and_a_kill_behind_a_stray_header_is_obeyed() {
         "{status}"
     );
     println!("serial kill behind a stray header: ACK after {acked:?}");
-    let _ = daemon.kill();
-    let _ = daemon.wait();
+    drop(daemon);
 }
