@@ -458,7 +458,8 @@ impl<B: Base> ControlLoop<B> {
     /// Whether the robot, within the goal's radius at `pose` driving at `speed` [m/s], has
     /// arrived: on the path's last stretch (a path that passes the goal before, in a
     /// manoeuvre, is driven on) and facing the goal's `yaw` [rad] within the tolerance — or,
-    /// failing the heading, stopped at the path's end (the best a car can do there).
+    /// failing the heading, come to a stop there (the reference tapers to a stop at the
+    /// path's end, and a car cannot turn on the spot).
     fn arrived(&self, pose: Pose, speed: f64, yaw: Option<f64>) -> bool {
         let last_stretch = self.tracker.as_ref().is_none_or(|t| t.on_last_stretch());
         let facing =
@@ -559,7 +560,6 @@ impl<B: Base> ControlLoop<B> {
     }
 }
 
-/// Smallest signed distance from `footprint` at `pose` to the `world` points [m].
 /// Logs one tick's plan at debug level (target `serpd::plan`), for tuning in the field: the
 /// pose [m, rad], the command [m/s, rad], the planned clearance and its shortfall below d_min
 /// [m], and the reference's detour [m].
@@ -580,6 +580,7 @@ fn trace_plan(pose: Pose, plan: &Plan) {
     );
 }
 
+/// Smallest signed distance from `footprint` at `pose` to the `world` points [m].
 fn footprint_clearance(footprint: &Footprint, world: &[Vector2<f64>], pose: Pose) -> f64 {
     world
         .iter()

@@ -29,10 +29,11 @@
 //! the reward −η·d turns the plan's last steps across the gap (it keeps the far corner off
 //! the nearer jamb), the robot creeps in at full lock and stalls turned, about 2·d_min from
 //! the frame. There the old test (clearance below ½·d_max reads wedged) raised η and held
-//! it back harder; with the default P a Hunter passed 2 of 18 such gates (0.95–1.0 m, path
-//! 0–2 cm off centre, 1.5 cm point noise) at η = 1 and 16 of 18 at η ≤ 0.3. The test is still
-//! a guess, so when a stall persists after one of the two moves, the next IL epoch tries the
-//! other before anything else.
+//! it back harder. `core/tests/tight_gates.rs` drives such gates (0.95–1.0 m, the path 0–2 cm
+//! off centre, 1.5 cm point noise): the table defaults pass 1 of 18 per split, ASE all of
+//! them, in 3.2 epochs on average (4.7 with the old test). The test is still a guess, so when
+//! a stall persists after one of the two moves, the next IL epoch tries the other before
+//! anything else.
 //!
 //! Rules come first: a failure's rule is a directed move that usually fixes it at once
 //! (experiments: IL-only succeeds in about two epochs), while a reset is a blind jump. The
