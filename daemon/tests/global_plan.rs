@@ -143,9 +143,14 @@ async fn a_task_drives_the_plans_passages_and_targets_in_order() {
             let instruction = "go to the door".to_string();
             nav_wait::task(&path, instruction, Duration::from_secs(120)).await
         });
-        let seen = until(&shared, 120.0, |s| s.task.report().state == TaskState::Done).await;
-        assert_reached_in_order(&seen, &goals);
+        // Done, or the waiter gave up first (then its ending says why, at once).
+        let seen = until(&shared, 120.0, |s| {
+            s.task.report().state == TaskState::Done || waiter.is_finished()
+        })
+        .await;
         let ending = waiter.await.unwrap();
+        assert_eq!(shared.task.report().state, TaskState::Done, "{ending:?}");
+        assert_reached_in_order(&seen, &goals);
         assert_eq!(ending.code, 0, "{ending:?}");
         let session = ending.record["session"].as_str().unwrap().to_string();
         assert_eq!(ending.message, format!("task {session} done"));
