@@ -6,7 +6,8 @@
 //! control, so every tick warm-starts from a realistic previous plan. After 50 warm-up ticks,
 //! 2000 ticks are timed for each case (T = 10, N = 100) and (T = 20, N = 256): `Mpc::step`
 //! (median / p99 / max) and `Sensitivity::gradient` at the same plan (median / p99), plus
-//! clarabel's mean interior-point iterations per tick (`Plan::iterations`, all passes).
+//! clarabel's mean interior-point iterations per tick (`Plan::iterations`, all passes) and the
+//! share of ticks that re-linearised (a second pass: these make the p99).
 //! Prints a table and one JSON line. No criterion: a plain binary (`harness = false`).
 
 use nalgebra::Vector2;
@@ -54,6 +55,8 @@ struct Result {
     failed_steps: usize,
     failed_gradients: usize,
     mean_iterations: f64,
+    /// Share of ticks that solved more than one pass (re-linearised).
+    multi_pass: f64,
     distance: f64,
 }
 
@@ -124,6 +127,7 @@ fn run(case: &Case) -> std::result::Result<Result, String> {
     let mut obstacles = Vec::with_capacity(case.points);
     let (mut step_ms, mut gradient_ms) = (Vec::new(), Vec::new());
     let (mut failed_steps, mut failed_gradients, mut iterations) = (0, 0, 0u64);
+    let mut two_pass = 0;
     let mut pose = Pose::new(0.0, 0.0, 0.0);
     let mut control = Control::default();
     let start_x = pose.x;
@@ -138,14 +142,17 @@ fn run(case: &Case) -> std::result::Result<Result, String> {
             obstacles: &obstacles,
         };
         let began = Instant::now();
-        let result = mpc.step(&input).map(|plan| (plan.control, plan.iterations));
+        let result = mpc
+            .step(&input)
+            .map(|plan| (plan.control, plan.iterations, plan.passes));
         let elapsed = ms(began);
         match result {
-            Ok((u, iters)) => {
+            Ok((u, iters, two)) => {
                 control = u;
                 if timed {
                     step_ms.push(elapsed);
                     iterations += u64::from(iters);
+                    two_pass += usize::from(two > 1);
                     let began = Instant::now();
                     let g = sensitivity.gradient(&mpc, &LossWeights::default(), goal);
                     gradient_ms.push(ms(began));
@@ -166,6 +173,7 @@ fn run(case: &Case) -> std::result::Result<Result, String> {
         failed_steps,
         failed_gradients,
         mean_iterations: iterations as f64 / solved,
+        multi_pass: two_pass as f64 / solved,
         distance: pose.x - start_x,
     })
 }
@@ -230,12 +238,13 @@ fn print_table(cases: &[Case], results: &[Result]) {
          {TICKS} ticks after {WARMUP} warm-up, times in ms"
     );
     println!(
-        "{:<18} {:>7} {:>7} {:>7} {:>10} {:>8} {:>8} {:>11} {:>8} {:>9}",
+        "{:<18} {:>7} {:>7} {:>7} {:>10} {:>8} {:>8} {:>8} {:>11} {:>8} {:>9}",
         "case",
         "step",
         "p99",
         "max",
         "iter/tick",
+        "2-pass %",
         "failed",
         "grad",
         "grad p99",
@@ -244,12 +253,13 @@ fn print_table(cases: &[Case], results: &[Result]) {
     );
     for (c, r) in cases.iter().zip(results) {
         println!(
-            "{:<18} {:>7.3} {:>7.3} {:>7.3} {:>10.1} {:>8} {:>8.3} {:>11.3} {:>8} {:>9.1}",
+            "{:<18} {:>7.3} {:>7.3} {:>7.3} {:>10.1} {:>8.0} {:>8} {:>8.3} {:>11.3} {:>8} {:>9.1}",
             c.name(),
             r.step.median,
             r.step.p99,
             r.step.max,
             r.mean_iterations,
+            100.0 * r.multi_pass,
             r.failed_steps,
             r.gradient.median,
             r.gradient.p99,
@@ -269,6 +279,7 @@ fn print_json(cases: &[Case], results: &[Result]) {
                 "step_ms": {"median": r.step.median, "p99": r.step.p99, "max": r.step.max},
                 "gradient_ms": {"median": r.gradient.median, "p99": r.gradient.p99},
                 "mean_iterations": r.mean_iterations,
+                "multi_pass_share": r.multi_pass,
                 "failed_steps": r.failed_steps, "failed_gradients": r.failed_gradients,
                 "distance_m": r.distance,
             })
