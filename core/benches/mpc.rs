@@ -7,13 +7,15 @@
 //! 2000 ticks are timed for each case (T = 10, N = 100) and (T = 20, N = 256): `Mpc::step`
 //! (median / p99 / max) and `Sensitivity::gradient` at the same plan (median / p99), plus
 //! clarabel's mean interior-point iterations per tick (`Plan::iterations`, all passes) and the
-//! share of ticks that re-linearised (a second pass: these make the p99).
+//! share of ticks that re-linearised (a second pass: these make the p99), and the motion
+//! guard's check of each tick's command (median / p99, and how many it refused).
 //! Prints a table and one JSON line. No criterion: a plain binary (`harness = false`).
 
 use nalgebra::Vector2;
 use serde_json::json;
 use serp_core::closed_loop::Timing;
 use serp_core::footprint::Footprint;
+use serp_core::guard::MotionGuard;
 use serp_core::kinematics::{Control, Kinematics, Pose};
 use serp_core::mpc::{Mpc, RefPoint, RobotModel, StepInput};
 use serp_core::params::{ParamId, PlannerParams};
@@ -52,6 +54,10 @@ impl Case {
 struct Result {
     step: Timing,
     gradient: Timing,
+    /// `MotionGuard::check` of the tick's command.
+    guard: Timing,
+    /// Commands the guard refused (none expected: the corridor leaves room).
+    guard_stops: usize,
     failed_steps: usize,
     failed_gradients: usize,
     mean_iterations: f64,
@@ -125,7 +131,9 @@ fn run(case: &Case) -> std::result::Result<Result, String> {
     let goal = Pose::new(1000.0, 0.0, 0.0);
     let mut reference = vec![RefPoint::default(); mpc.reference_capacity()];
     let mut obstacles = Vec::with_capacity(case.points);
-    let (mut step_ms, mut gradient_ms) = (Vec::new(), Vec::new());
+    let (mut step_ms, mut gradient_ms, mut guard_ms) = (Vec::new(), Vec::new(), Vec::new());
+    let mut guard = MotionGuard::new(&robot, dt);
+    let mut guard_stops = 0;
     let (mut failed_steps, mut failed_gradients, mut iterations) = (0, 0, 0u64);
     let mut two_pass = 0;
     let mut pose = Pose::new(0.0, 0.0, 0.0);
@@ -156,6 +164,10 @@ fn run(case: &Case) -> std::result::Result<Result, String> {
                     let began = Instant::now();
                     let g = sensitivity.gradient(&mpc, &LossWeights::default(), goal);
                     gradient_ms.push(ms(began));
+                    let began = Instant::now();
+                    let checked = guard.check(pose, input.last_control, u, &obstacles);
+                    guard_ms.push(ms(began));
+                    guard_stops += usize::from(checked.is_err());
                     failed_gradients += usize::from(g.is_err());
                 }
             }
@@ -170,6 +182,8 @@ fn run(case: &Case) -> std::result::Result<Result, String> {
     Ok(Result {
         step: Timing::of(&mut step_ms),
         gradient: Timing::of(&mut gradient_ms),
+        guard: Timing::of(&mut guard_ms),
+        guard_stops,
         failed_steps,
         failed_gradients,
         mean_iterations: iterations as f64 / solved,
@@ -238,7 +252,7 @@ fn print_table(cases: &[Case], results: &[Result]) {
          {TICKS} ticks after {WARMUP} warm-up, times in ms"
     );
     println!(
-        "{:<18} {:>7} {:>7} {:>7} {:>10} {:>8} {:>8} {:>8} {:>11} {:>8} {:>9}",
+        "{:<18} {:>7} {:>7} {:>7} {:>10} {:>8} {:>8} {:>8} {:>11} {:>8} {:>8} {:>9} {:>7} {:>9}",
         "case",
         "step",
         "p99",
@@ -249,11 +263,14 @@ fn print_table(cases: &[Case], results: &[Result]) {
         "grad",
         "grad p99",
         "failed",
+        "guard",
+        "guard p99",
+        "braked",
         "driven m"
     );
     for (c, r) in cases.iter().zip(results) {
         println!(
-            "{:<18} {:>7.3} {:>7.3} {:>7.3} {:>10.1} {:>8.0} {:>8} {:>8.3} {:>11.3} {:>8} {:>9.1}",
+            "{:<18} {:>7.3} {:>7.3} {:>7.3} {:>10.1} {:>8.0} {:>8} {:>8.3} {:>11.3} {:>8} {:>8.3} {:>9.3} {:>7} {:>9.1}",
             c.name(),
             r.step.median,
             r.step.p99,
@@ -264,6 +281,9 @@ fn print_table(cases: &[Case], results: &[Result]) {
             r.gradient.median,
             r.gradient.p99,
             r.failed_gradients,
+            r.guard.median,
+            r.guard.p99,
+            r.guard_stops,
             r.distance
         );
     }
@@ -278,6 +298,8 @@ fn print_json(cases: &[Case], results: &[Result]) {
                 "horizon": c.horizon, "points": c.points, "points_per_step": c.per_step, "ticks": TICKS,
                 "step_ms": {"median": r.step.median, "p99": r.step.p99, "max": r.step.max},
                 "gradient_ms": {"median": r.gradient.median, "p99": r.gradient.p99},
+                "guard_ms": {"median": r.guard.median, "p99": r.guard.p99},
+                "guard_stops": r.guard_stops,
                 "mean_iterations": r.mean_iterations,
                 "multi_pass_share": r.multi_pass,
                 "failed_steps": r.failed_steps, "failed_gradients": r.failed_gradients,

@@ -9,6 +9,7 @@ pub mod closed_loop;
 pub mod distance_field;
 pub mod footprint;
 pub mod global_path;
+pub mod guard;
 pub mod hybrid_astar;
 mod indexed_heap;
 pub mod kinematics;

@@ -32,7 +32,7 @@ use crate::state::{ActiveGoal, HoldReason, Mode, NavKind, NavRequest, Shared, St
 use nalgebra::Vector2;
 use serp_core::ase::failure::Sample;
 use serp_core::closed_loop::Sensor;
-use serp_core::footprint::Footprint;
+use serp_core::guard::{self, MotionGuard};
 use serp_core::kinematics::{Control, Pose, wrap_angle};
 use serp_core::mpc::{ConfigError, Mpc, Plan, RefPoint, RobotModel, StepInput};
 use serp_core::reference::SegmentTracker;
@@ -106,6 +106,8 @@ pub struct ControlLoop<B: Base> {
     shared: Arc<Shared>,
     base: Arc<B>,
     mpc: Mpc,
+    /// The last check of every motion command (see [`serp_core::guard`]).
+    guard: MotionGuard,
     robot: RobotModel,
     config: ControlConfig,
     perception: PerceptionConfig,
@@ -150,6 +152,7 @@ impl<B: Base> ControlLoop<B> {
             world: Vec::with_capacity(MAX_POINTS),
             sensor: Sensor::new(params.max_points, perception.range),
             params_version: shared.params.version(),
+            guard: MotionGuard::new(&robot, 1.0 / config.rate),
             was_armed: shared.safety.arming().is_armed(),
             shared,
             base,
@@ -227,6 +230,7 @@ impl<B: Base> ControlLoop<B> {
         let feedback = *self.feedback.borrow();
         let pose = self.pose_estimate(now, &feedback);
         let control = self.decide(now, pose, feedback.speed);
+        let control = pose.map_or(control, |pose| self.guarded(pose, control));
         if self.was_armed {
             // Refused only when latched meanwhile (the latch already stopped the base) or
             // when the base is not ready (its driver holds a zero setpoint then).
@@ -408,7 +412,7 @@ impl<B: Base> ControlLoop<B> {
         }
         let params = *self.mpc.params();
         let (footprint, world) = (&self.robot.footprint, &self.world);
-        let clearance = |p: Pose| footprint_clearance(footprint, world, p);
+        let clearance = |p: Pose| guard::clearance(footprint, world, p);
         let tracker = self.tracker.as_ref();
         let path_behind = |back| tracker.map(|t| t.line_behind(BACKUP_LINE_AHEAD, back));
         if let Some(reverse) =
@@ -478,7 +482,36 @@ impl<B: Base> ControlLoop<B> {
 
     /// Smallest signed distance from the footprint at `pose` to the perceived points [m].
     fn clearance(&self, pose: Pose) -> f64 {
-        footprint_clearance(&self.robot.footprint, &self.world, pose)
+        guard::clearance(&self.robot.footprint, &self.world, pose)
+    }
+
+    /// `control`, or braking when the motion it commits the robot to (held a period, then
+    /// a stop at the limits, from the last command) comes closer to a perceived point than
+    /// the guard's floor. A stop is never refused: it is what a refusal sends.
+    fn guarded(&mut self, pose: Pose, control: Control) -> Control {
+        let stop = self.robot.stop_command(self.last_control);
+        if control == stop {
+            return control;
+        }
+        match self
+            .guard
+            .check(pose, self.last_control, control, &self.world)
+        {
+            Ok(()) => control,
+            Err(refusal) => {
+                self.status.guard_stops += 1;
+                if self.status.guard_stops.is_power_of_two() {
+                    self.shared.events.emit(
+                        Severity::Warning,
+                        format_args!(
+                            "guard braked: {:.3} m in {:.2} s (now {:.3} m)",
+                            refusal.least, refusal.after, refusal.now
+                        ),
+                    );
+                }
+                stop
+            }
+        }
     }
 
     fn solve(&mut self, pose: Pose) -> Control {
@@ -578,12 +611,4 @@ fn trace_plan(pose: Pose, plan: &Plan) {
         detour = plan.detour,
         iterations = plan.iterations,
     );
-}
-
-/// Smallest signed distance from `footprint` at `pose` to the `world` points [m].
-fn footprint_clearance(footprint: &Footprint, world: &[Vector2<f64>], pose: Pose) -> f64 {
-    world
-        .iter()
-        .map(|p| footprint.signed_distance(pose, *p))
-        .fold(f64::INFINITY, f64::min)
 }

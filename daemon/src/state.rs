@@ -107,6 +107,8 @@ pub struct Status {
     pub overruns: u64,
     /// Ticks whose MPC solve failed (a stop was commanded instead).
     pub failed_solves: u64,
+    /// Ticks whose command the motion guard refused (the base braked instead).
+    pub guard_stops: u64,
     /// QP solves made so far (each MPC step makes 1 to `relin_passes`).
     pub qp_solves: u64,
     /// Duration of the last tick's MPC step [ms].

@@ -1,5 +1,6 @@
 //! `serp-experiments barn` through the library: the output files' formats, an easy world
-//! driven to the goal without a collision, and results that do not depend on the job count.
+//! driven to the goal without a collision, results that do not depend on the job count, and
+//! the motion guard keeping a Jackal off a post it used to spin into.
 
 use indicatif::ProgressBar;
 use serp_experiments::barn::data::parse_runs;
@@ -8,11 +9,15 @@ use serp_experiments::barn::runs::{self, Config, Results};
 use serp_experiments::barn::{Benchmark, Files, output};
 
 fn run(worlds: &[usize], runs: usize, jobs: usize) -> (Benchmark, Results) {
+    run_seeded(worlds, runs, jobs, 7)
+}
+
+fn run_seeded(worlds: &[usize], runs: usize, jobs: usize, seed: u64) -> (Benchmark, Results) {
     let bench = Benchmark::load(&Files::default()).unwrap();
     let config = Config {
         worlds: worlds.to_vec(),
         runs,
-        seed: 7,
+        seed,
         jobs,
         profile: JackalProfile::default(),
     };
@@ -94,4 +99,18 @@ fn results_do_not_depend_on_the_job_count() {
         runs_differ,
         "runs of a world draw their own start and noise"
     );
+}
+
+#[test]
+fn the_guard_keeps_the_jackal_off_the_post_it_spun_into() {
+    // World 280, seed 1: before the motion guard the MPC spun the Jackal on the spot beside
+    // a post, each plan claiming 5 cm to spare, and its corner touched the post at 6.6 s.
+    let (_, results) = run_seeded(&[280], 1, 1, 1);
+    let outcome = &results.outcomes[0];
+    assert!(!outcome.run.collided, "{outcome:?}");
+    assert!(
+        outcome.guard_stops > 0,
+        "the guard never braked: {outcome:?}"
+    );
+    assert!(outcome.min_clearance > 0.0, "{outcome:?}");
 }

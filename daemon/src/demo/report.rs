@@ -121,6 +121,8 @@ struct DaemonFigures {
     ticks: u64,
     overruns: u64,
     failed_solves: u64,
+    /// Ticks whose command the motion guard refused (a stop was sent instead).
+    guard_stops: u64,
     tick_p99_ms: f64,
     jitter_p99_ms: f64,
     /// The perception feed's datagrams: received, and dropped as foreign, malformed or out
@@ -156,6 +158,7 @@ impl Report {
                 ticks: status.ticks,
                 overruns: status.overruns,
                 failed_solves: status.failed_solves,
+                guard_stops: status.guard_stops,
                 tick_p99_ms: milli(status.tick_p99_ms),
                 jitter_p99_ms: milli(status.late_p99_ms),
                 perception,

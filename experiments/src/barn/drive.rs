@@ -31,6 +31,7 @@ use serp_core::closed_loop::Sensor;
 use serp_core::distance_field::DistanceField;
 use serp_core::footprint::Footprint;
 use serp_core::global_path::OccupancyGrid;
+use serp_core::guard::{self, MotionGuard};
 use serp_core::hybrid_astar::{self, FootprintPlanner, HybridConfig, PathPoint};
 use serp_core::kinematics::{Control, Pose};
 use serp_core::mpc::{Mpc, RefPoint, StepInput};
@@ -86,6 +87,8 @@ pub struct Outcome {
     pub plans: usize,
     /// See [`Outcome::plans`].
     pub plan_failures: usize,
+    /// Control ticks whose command the motion guard refused (the robot braked instead).
+    pub guard_stops: usize,
     /// Least distance from the footprint to a post over the run [m] (simulator geometry).
     pub min_clearance: f64,
     /// Why the stack gave up, if it did.
@@ -118,6 +121,7 @@ struct Stack {
     path: Vec<PathPoint>,
     tracker: Option<SegmentTracker>,
     mpc: Mpc,
+    guard: MotionGuard,
     sensor: Sensor,
     reference: Vec<RefPoint>,
     recovery: Recovery,
@@ -126,6 +130,7 @@ struct Stack {
     plans: usize,
     plan_failures: usize,
     failures_in_row: u32,
+    guard_stops: usize,
 }
 
 /// Drives one run of `grid` (optimal time `ot` [s]) with `profile`.
@@ -136,10 +141,10 @@ pub fn drive(grid: &Grid, ot: f64, profile: &JackalProfile, spec: RunSpec) -> Ou
     let (end, time, counts, plans) = match Stack::new(grid, profile, spec) {
         Ok(mut stack) => {
             let (end, time) = stack.run(&mut trajectory, &mut min_clearance);
-            let plans = (stack.plans, stack.plan_failures);
+            let plans = (stack.plans, stack.plan_failures, stack.guard_stops);
             (end, time, stack.recovery.counts(), plans)
         }
-        Err(e) => (End::GaveUp(e), 0.0, Counts::default(), (0, 0)),
+        Err(e) => (End::GaveUp(e), 0.0, Counts::default(), (0, 0, 0)),
     };
     let success = matches!(end, End::Reached);
     let time_s = if matches!(end, End::GaveUp(_)) {
@@ -161,6 +166,7 @@ pub fn drive(grid: &Grid, ot: f64, profile: &JackalProfile, spec: RunSpec) -> Ou
         ase: counts,
         plans: plans.0,
         plan_failures: plans.1,
+        guard_stops: plans.2,
         min_clearance,
         gave_up: match end {
             End::GaveUp(why) => Some(why),
@@ -208,6 +214,7 @@ impl Stack {
         let robot = vehicle.robot_model().map_err(|e| e.to_string())?;
         let mpc = Mpc::new(robot, profile.params).map_err(|e| format!("MPC: {e}"))?;
         let recovery = Recovery::new(&mpc)?;
+        let guard = MotionGuard::new(mpc.robot(), 1.0 / profile.control_rate);
         Ok(Stack {
             world,
             vehicle: Vehicle::new(*vehicle, start),
@@ -224,12 +231,14 @@ impl Stack {
             sensor: Sensor::new(profile.params.max_points, profile.range),
             reference: vec![RefPoint::default(); mpc.reference_capacity()],
             mpc,
+            guard,
             recovery,
             last_control: Control::default(),
             profile: *profile,
             plans: 0,
             plan_failures: 0,
             failures_in_row: 0,
+            guard_stops: 0,
         })
     }
 
@@ -278,6 +287,7 @@ impl Stack {
                 Some(c) => c,
                 None => return self.finish(trajectory, End::GaveUp("ASE gave up".into()), t),
             };
+            let control = self.guarded(pose, control);
             self.vehicle.step(control, dt);
             self.last_control = control;
             tick += 1;
@@ -369,7 +379,7 @@ impl Stack {
     fn decide(&mut self, t: f64, pose: Pose, to_goal: f64) -> Option<Control> {
         let stop = self.mpc.robot().stop_command(self.last_control);
         let (footprint, seen) = (&self.footprint, &self.seen);
-        let clearance = |p: Pose| scan_clearance(footprint, seen, p);
+        let clearance = |p: Pose| guard::clearance(footprint, seen, p);
         let params = serp_core::ase::Tunables::of(self.mpc.params());
         if let Some(reverse) = self.recovery.backing_up(t, pose, clearance, params) {
             return Some(reverse);
@@ -404,7 +414,7 @@ impl Stack {
             pose,
             speed,
             command: control,
-            clearance: scan_clearance(&self.footprint, &self.seen, pose),
+            clearance: guard::clearance(&self.footprint, &self.seen, pose),
             obstacles: &self.seen,
             goal_distance: Some(to_goal),
             target_seen: None,
@@ -418,6 +428,20 @@ impl Stack {
         }
     }
 
+    /// `control`, or braking when the motion guard refuses it against the latest scan.
+    fn guarded(&mut self, pose: Pose, control: Control) -> Control {
+        match self
+            .guard
+            .check(pose, self.vehicle.actual(), control, &self.seen)
+        {
+            Ok(()) => control,
+            Err(_) => {
+                self.guard_stops += 1;
+                self.mpc.robot().stop_command(self.last_control)
+            }
+        }
+    }
+
     /// Least distance from the footprint at `pose` to a post [m] (0 in contact).
     fn true_clearance(&self, pose: Pose) -> f64 {
         self.world
@@ -426,12 +450,4 @@ impl Stack {
             .map(|p| (self.footprint.signed_distance(pose, p.centre) - p.radius).max(0.0))
             .fold(f64::INFINITY, f64::min)
     }
-}
-
-/// Smallest signed distance from `footprint` at `pose` to the scan's `points` [m].
-fn scan_clearance(footprint: &Footprint, points: &[Vector2<f64>], pose: Pose) -> f64 {
-    points
-        .iter()
-        .map(|p| footprint.signed_distance(pose, *p))
-        .fold(f64::INFINITY, f64::min)
 }
