@@ -391,9 +391,9 @@ fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
         .unwrap_or_else(|| panic!("position goal not reached from {start}: {}", rig.now()));
     println!("position: from x = {start:.2} to {:.2} m", x(&ahead.1));
     // `guided LAT LON ALT` as a MISSION_ITEM_INT goto, 7.5 m north of the origin (world
-    // x = 7.5; MAVProxy sends yaw 0 with it, and facing north at x = 8 the Hunter's nose
-    // would touch the box the scenario puts at x = 8.75); `mode HOLD` on the way stops the
-    // robot, `mode GUIDED` and the goto again (as DO_REPOSITION) finish it.
+    // x = 7.5; the 0 MAVProxy sends in param4 is not a heading, as for ArduPilot Rover);
+    // `mode HOLD` on the way stops the robot, `mode GUIDED` and the goto again (as
+    // DO_REPOSITION) finish it.
     let (lat, lon) = (ORIGIN.0 + GOTO_X / 111_200.0, ORIGIN.1);
     let guided = format!("guided {lat:.7} {lon:.7} 0");
     mavproxy.say("set guided_use_reposition 0");
@@ -415,6 +415,11 @@ fn mavproxy_guided_position_and_hold_drive_the_robot_with_signing() {
             (x(s) - GOTO_X).abs() < 0.5 && speed(s).abs() < 1e-3
         })
         .unwrap_or_else(|| panic!("guided goal not reached: {}", rig.now()));
+    let goal = &status(&rig)["nav"]["goal"];
+    assert!(
+        goal["x"].is_number() && goal["yaw"].is_null(),
+        "a guided goto has no heading: {goal}"
+    );
     println!(
         "guided: held at x = {held:.2} m, then stopped at x = {:.2} m",
         x(&near.1)

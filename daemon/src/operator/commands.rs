@@ -64,16 +64,14 @@ impl<B: Base> Link<B> {
                 out.extend(self.goal(goals::global_int(t)).ok().map(|g| self.echo(&g)));
             }
             MavMessage::MISSION_ITEM_INT(m) => {
-                let request = guided(m.current, m.command).and_then(|()| {
-                    goals::global(m.frame, from_e7(m.x), from_e7(m.y), yaw_deg(m.param4))
-                });
+                let request = guided(m.current, m.command)
+                    .and_then(|()| goals::global(m.frame, from_e7(m.x), from_e7(m.y), None));
                 out.push(mission_ack(sender, self.goal(request)));
             }
             #[allow(deprecated)]
             MavMessage::MISSION_ITEM(m) => {
-                let request = guided(m.current, m.command).and_then(|()| {
-                    goals::global(m.frame, f64::from(m.x), f64::from(m.y), yaw_deg(m.param4))
-                });
+                let request = guided(m.current, m.command)
+                    .and_then(|()| goals::global(m.frame, f64::from(m.x), f64::from(m.y), None));
                 out.push(mission_ack(sender, self.goal(request)));
             }
             MavMessage::MISSION_REQUEST_LIST(_) => {
@@ -105,7 +103,7 @@ impl<B: Base> Link<B> {
             }
             MavCmd::MAV_CMD_DO_REPOSITION => {
                 let (lat, lon) = c.lat_lon;
-                match self.goal(goals::global(c.frame, lat, lon, yaw_deg(c.params[3]))) {
+                match self.goal(goals::global(c.frame, lat, lon, None)) {
                     Ok(_) => MavResult::MAV_RESULT_ACCEPTED,
                     Err(_) => MavResult::MAV_RESULT_DENIED,
                 }
@@ -331,11 +329,6 @@ fn guided(current: u8, command: MavCmd) -> Result<(), Refused> {
     } else {
         Err(Refused::NotGuided)
     }
-}
-
-/// A yaw in degrees (NaN: none) as NED radians.
-fn yaw_deg(deg: f32) -> Option<f64> {
-    deg.is_finite().then(|| f64::from(deg).to_radians())
 }
 
 /// The MISSION_ACK for a mission item from `sender`.

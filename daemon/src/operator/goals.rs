@@ -10,8 +10,12 @@
 //! | COMMAND_INT / COMMAND_LONG MAV_CMD_DO_REPOSITION | global frames | latitude, longitude |
 //!
 //! Position targets must use x and y (type_mask bits 0 and 1 clear); velocity-only targets are
-//! refused (serpd drives to positions). Altitude is ignored. A yaw is taken when given: NED
-//! yaw (0 north, clockwise) for earth frames, relative to the robot's heading for body frames.
+//! refused (serpd drives to positions). Altitude is ignored. A position target's yaw is taken
+//! when given (type_mask bit 10 clear): NED yaw (0 north, clockwise) for earth frames,
+//! relative to the robot's heading for body frames. Guided gotos (the mission item and
+//! DO_REPOSITION) are positions only, as ArduPilot Rover reads them: their param4 is ignored
+//! (MAVProxy's `guided` sends 0 there, which by the message's definition would be "face
+//! north").
 //! Global positions need `[operator] origin`. Every refusal says why ([`Refused`]).
 
 use super::geo::{Origin, from_e7};
