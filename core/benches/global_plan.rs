@@ -6,7 +6,8 @@
 //! 1.1 m door on its second leg, (c) an open field with a 4.5 × 4.5 m patch of posts of
 //! radius 0.075 m filling about 15 % of its cells (like the BARN benchmark's worlds; the
 //! posts sit on a quasi-random R2 sequence), the start 1 m below the patch and the goal
-//! 10 m ahead. Each is planned for the Hunter 2.0 (Hybrid-A*) and a 0.508 × 0.430 m
+//! 10 m ahead; (d) BARN world 0 (`experiments/data/barn/`, 0.15 m posts on a 30 × 30 grid),
+//! from the benchmark's start to its goal. Each is planned for the Hunter 2.0 (Hybrid-A*) and a 0.508 × 0.430 m
 //! diff-drive base (grid A*), RUNS times after WARMUP, each plan recomputing the distance
 //! field. Prints median / p99 / max [ms] with the plan's figures, then one JSON line. No
 //! criterion: a plain binary (`harness = false`).
@@ -42,6 +43,11 @@ const HEIGHT: usize = 200;
 /// Radius of a post [m] and the fill aimed at in the patch.
 const POST_RADIUS: f64 = 0.075;
 const FILL: f64 = 0.15;
+/// The BARN world planned (the first of the benchmark's test worlds), its grid side [cells]
+/// and cell [m].
+const BARN_WORLD: usize = 0;
+const BARN_SIDE: usize = 30;
+const BARN_CELL: f64 = 0.15;
 
 /// One benchmark map.
 struct Case {
@@ -200,6 +206,9 @@ fn cases() -> Result<Vec<Case>, String> {
     )?;
     let mut posts = map(&[Rect(0.5, 0.5, 29.5, 19.5)], &[])?;
     add_posts(&mut posts, (12.75, 8.0), 4.5);
+    // BARN's start and goal are 2 m below and 3.5 m above the grid, at its 18th column.
+    let mut barn = map(&[Rect(0.5, 0.5, 29.5, 19.5)], &[])?;
+    add_barn_world(&mut barn, BARN_WORLD, (12.825, 8.075))?;
     Ok(vec![
         Case {
             name: "corridor + 1.1 m door",
@@ -219,6 +228,12 @@ fn cases() -> Result<Vec<Case>, String> {
             start: Pose::new(15.0, 7.0, FRAC_PI_2),
             goal: to(15.0, 17.0, Some(FRAC_PI_2)),
         },
+        Case {
+            name: "BARN world 0",
+            grid: barn,
+            start: Pose::new(15.4, 6.0, FRAC_PI_2),
+            goal: to(15.4, 16.0, None),
+        },
     ])
 }
 
@@ -235,28 +250,72 @@ fn to(x: f64, y: f64, heading: Option<f64>) -> Goal {
 fn add_posts(grid: &mut OccupancyGrid, corner: (f64, f64), side: f64) {
     let (a1, a2) = (0.754_877_666_246_692_7, 0.569_840_290_998_053_2);
     let cells = (side / RES).round() as usize;
-    let first = grid.world_to_cell(Vector2::new(corner.0, corner.1));
-    let Some(first) = first else { return };
     let mut filled = 0;
     for i in 1.. {
         if filled as f64 >= FILL * (cells * cells) as f64 {
             break;
         }
         let (u, v) = ((i as f64 * a1).fract(), (i as f64 * a2).fract());
-        let centre = Vector2::new(corner.0 + u * side, corner.1 + v * side);
-        for y in first.y..first.y + cells {
-            for x in first.x..first.x + cells {
-                let cell = Cell { x, y };
-                let c = grid.cell_to_world(cell);
-                let near = (centre - c).abs() - Vector2::repeat(0.5 * RES);
-                let touches = near.sup(&Vector2::zeros()).norm() <= POST_RADIUS;
-                if touches && !grid.is_occupied(cell) {
-                    grid.mark_occupied(c);
-                    filled += 1;
-                }
+        filled += add_post(grid, Vector2::new(corner.0 + u * side, corner.1 + v * side));
+    }
+}
+
+/// Marks the cells a post at `centre` [m] overlaps; returns how many were free before.
+fn add_post(grid: &mut OccupancyGrid, centre: Vector2<f64>) -> usize {
+    let reach = Vector2::repeat(POST_RADIUS + RES);
+    let (Some(lo), Some(hi)) = (
+        grid.world_to_cell(centre - reach),
+        grid.world_to_cell(centre + reach),
+    ) else {
+        return 0;
+    };
+    let mut marked = 0;
+    for y in lo.y..=hi.y {
+        for x in lo.x..=hi.x {
+            let cell = Cell { x, y };
+            let c = grid.cell_to_world(cell);
+            let near = (centre - c).abs() - Vector2::repeat(0.5 * RES);
+            let touches = near.sup(&Vector2::zeros()).norm() <= POST_RADIUS;
+            if touches && !grid.is_occupied(cell) {
+                grid.mark_occupied(c);
+                marked += 1;
             }
         }
     }
+    marked
+}
+
+/// BARN world `world` (the benchmark's 30 × 30 grid of 0.15 m cells, a post of radius
+/// 0.075 m on each occupied one) with the centre of its cell (0, 0) at `corner` [m].
+fn add_barn_world(
+    grid: &mut OccupancyGrid,
+    world: usize,
+    corner: (f64, f64),
+) -> Result<(), String> {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../experiments/data/barn/grids_30x30.txt"
+    );
+    let text = std::fs::read_to_string(file).map_err(|e| format!("{file}: {e}"))?;
+    let line = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .nth(world)
+        .ok_or(format!("{file}: no world {world}"))?;
+    if line.len() != BARN_SIDE * BARN_SIDE || line.bytes().any(|b| b != b'0' && b != b'1') {
+        return Err(format!(
+            "{file}: world {world} is not {BARN_SIDE}² cells of 0/1"
+        ));
+    }
+    // Cell k = i·30 + j sits at (corner.x + 0.15·i, corner.y + 0.15·j).
+    for (k, _) in line.bytes().enumerate().filter(|(_, b)| *b == b'1') {
+        let (i, j) = ((k / BARN_SIDE) as f64, (k % BARN_SIDE) as f64);
+        add_post(
+            grid,
+            Vector2::new(corner.0 + BARN_CELL * i, corner.1 + BARN_CELL * j),
+        );
+    }
+    Ok(())
 }
 
 fn print_table(results: &[Measured]) {
