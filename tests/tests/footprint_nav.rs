@@ -1,8 +1,9 @@
 //! The footprint-aware navigation over the real processes: `serpd demo` (the `serpd` binary
 //! running serp-sim) drives a Hunter 2.0 through the scenarios of `sim-hil/scenarios/` that
 //! need its footprint and its reverse gear — an L-turn with a door, a gate that narrows on
-//! the way, a dead end to back out of, a U-turn in a corridor, the paper's almost-closed
-//! 0.98 m door (Table III) — to the goal, with no contact by the simulator's own geometry.
+//! the way, a slalom of posts on the straight line to the goal, a dead end to back out of, a
+//! U-turn in a corridor, the paper's almost-closed 0.98 m door (Table III) — to the goal,
+//! with no contact by the simulator's own geometry.
 
 use serde_json::Value;
 use serp_tests::demo::{demo, tail};
@@ -95,6 +96,14 @@ fn the_l_turn_goes_round_the_corner_and_through_the_door() {
 #[test]
 fn the_gate_is_passed_after_it_narrows() {
     drive("narrowing_gate.toml", [11.0, 0.0, 0.0]);
+}
+
+#[test]
+fn the_slalom_weaves_past_every_post() {
+    let run = drive("slalom.toml", [15.5, 0.0, 0.0]);
+    // 14.5 m in a straight line, through all four posts; past them, at least ≈ 15 m.
+    let driven = run.report["path_length_m"].as_f64().unwrap_or(f64::NAN);
+    assert!(driven > 14.8, "{}", run.context);
 }
 
 #[test]
