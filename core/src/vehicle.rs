@@ -63,6 +63,20 @@ impl VehicleProfile {
         }
     }
 
+    /// The vehicle less `by` [m] (negative counts as 0) on every side, down to at most half
+    /// of its width: the footprint an occupancy grid cannot tell from the real one, with `by`
+    /// its quantisation (half a cell's diagonal), when the robot stands within a cell of an
+    /// obstacle.
+    pub fn shrunk(&self, by: f64) -> VehicleProfile {
+        let by = by.clamp(0.0, 0.25 * self.width);
+        VehicleProfile {
+            length: self.length - 2.0 * by,
+            width: self.width - 2.0 * by,
+            rear_overhang: (self.rear_overhang - by).max(0.0),
+            ..*self
+        }
+    }
+
     /// AgileX Hunter 2.0: 0.98 × 0.745 m, wheelbase 0.650 m, track 0.605 m, 1.5 m/s, centre
     /// steering 0.461 rad.
     pub fn hunter2() -> Self {

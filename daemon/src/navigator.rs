@@ -9,7 +9,9 @@
 //! every side ([`VehicleProfile::grown`]). The MPC keeps only d_min clear, so the robot may stand
 //! nearer than the margin to an obstacle (it stopped beside a box): a start the grown
 //! footprint collides at is planned for with the exact footprint by a second planner
-//! (car-like only; it doubles the planner's memory).
+//! (car-like only; it doubles the planner's memory), and one the exact footprint collides at
+//! (the robot within a cell of a wall: the grid cannot tell) with the footprint less the
+//! grid's quantisation.
 //!
 //! ASE on the global layer ([`serp_core::ase::margin`]): when the goal is in collision or
 //! there is no way through with the margin in force, the margin is lowered step by step down
@@ -235,19 +237,36 @@ impl Navigator {
         }
     }
 
-    /// One plan with the margin in force (the exact footprint when the start is within it).
+    /// One plan with the margin in force; the exact footprint when the start is within the
+    /// margin; and when even that touches at the start, the footprint less the grid's
+    /// quantisation (half a cell's diagonal): the robot stands there, so the map, not the
+    /// world, is what collides (a wall a few centimetres away shares the robot's cells).
     fn plan_once(
         &mut self,
         start: Pose,
         goal: hybrid_astar::Goal,
     ) -> Result<hybrid_astar::PathSummary, HybridError> {
         let planned = self.planner.plan(&self.grid, start, goal, &mut self.path);
-        match (&planned, &mut self.exact) {
-            (Err(HybridError::StartInCollision), Some(exact)) => {
-                exact.plan(&self.grid, start, goal, &mut self.path)
-            }
-            _ => planned,
+        let Some(exact) = self.exact.as_mut() else {
+            return planned;
+        };
+        if !matches!(planned, Err(HybridError::StartInCollision)) {
+            return planned;
         }
+        let planned = exact.plan(&self.grid, start, goal, &mut self.path);
+        if !matches!(planned, Err(HybridError::StartInCollision)) {
+            return planned;
+        }
+        let quantisation = self.grid.resolution() * std::f64::consts::FRAC_1_SQRT_2;
+        let shrunk = self.vehicle.shrunk(quantisation);
+        if exact.set_profile(&shrunk).is_err() {
+            return planned;
+        }
+        let escaped = exact.plan(&self.grid, start, goal, &mut self.path);
+        if let Err(e) = exact.set_profile(&self.vehicle) {
+            warn!("exact planner not restored: {e}");
+        }
+        escaped
     }
 
     /// ASE's global layer (module doc): plans with ever lower margins until one gives a path;
@@ -377,6 +396,50 @@ impl Progress {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A navigator for a Hunter 2.0 on a 12 × 6 m map of 0.1 m cells, with a wall along
+    /// y = −1.3 m.
+    fn hunter_by_a_wall() -> Navigator {
+        let (events, _rx) = crate::events::Events::new(16);
+        let params = serp_core::params::PlannerParams::default();
+        let shared = Arc::new(Shared::new("r".into(), 0, params, true, events));
+        let map = MapConfig {
+            origin: [-1.0, -3.0],
+            size: [12.0, 6.0],
+            resolution: 0.1,
+            inflation: None,
+        };
+        let mut nav = Navigator::new(shared, &map, &VehicleProfile::hunter2(), 10.0, 1.0).unwrap();
+        for k in 0..120 {
+            nav.grid
+                .mark_occupied(Vector2::new(-1.0 + 0.1 * k as f64, -1.3));
+        }
+        nav
+    }
+
+    #[test]
+    fn a_robot_within_a_cell_of_a_wall_is_planned_for_not_boxed_in() {
+        let mut nav = hunter_by_a_wall();
+        let goal = hybrid_astar::Goal {
+            position: Vector2::new(8.0, 0.0),
+            heading: None,
+        };
+        // The Hunter's right flank 4 cm from the wall (its half-width is 0.3725 m): free in
+        // the world, but it shares its cells with the wall, and the exact footprint touches
+        // on the grid.
+        let start = Pose::new(1.0, -1.3 + 0.3725 + 0.04, 0.0);
+        let exact = nav.exact.as_mut().unwrap();
+        let touching = exact.plan(&nav.grid, start, goal, &mut nav.path);
+        assert_eq!(touching.unwrap_err(), HybridError::StartInCollision);
+        let planned = nav.plan_once(start, goal);
+        assert!(planned.is_ok(), "{planned:?}");
+        let end = nav.path.last().unwrap().pose;
+        assert!((end.x - 8.0).hypot(end.y) < 0.3, "{end:?}");
+        // The exact planner has its footprint back: it still refuses that start.
+        let exact = nav.exact.as_mut().unwrap();
+        let again = exact.plan(&nav.grid, start, goal, &mut nav.path);
+        assert_eq!(again.unwrap_err(), HybridError::StartInCollision);
+    }
 
     #[test]
     fn a_first_plan_that_fails_refuses_and_a_lost_way_abandons_after_three_in_a_row() {
