@@ -132,7 +132,7 @@ fn run(case: &Case) -> std::result::Result<Result, String> {
     let mut reference = vec![RefPoint::default(); mpc.reference_capacity()];
     let mut obstacles = Vec::with_capacity(case.points);
     let (mut step_ms, mut gradient_ms, mut guard_ms) = (Vec::new(), Vec::new(), Vec::new());
-    let mut guard = MotionGuard::new(&robot, dt);
+    let mut guard = MotionGuard::new(&robot, dt, case.points);
     let mut guard_stops = 0;
     let (mut failed_steps, mut failed_gradients, mut iterations) = (0, 0, 0u64);
     let mut two_pass = 0;

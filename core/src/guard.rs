@@ -45,8 +45,7 @@ pub struct Refusal {
 }
 
 /// Checks commands against the motion they commit the robot to (see the module doc).
-/// Its buffers are reused: a check allocates only when it is given more points near the
-/// robot than ever before.
+/// Sized at construction: a check given at most `max_points` points allocates nothing.
 #[derive(Clone, Debug)]
 pub struct MotionGuard {
     robot: RobotModel,
@@ -62,8 +61,9 @@ pub struct MotionGuard {
 }
 
 impl MotionGuard {
-    /// A guard for `robot` driven with a new command every `period` [s].
-    pub fn new(robot: &RobotModel, period: f64) -> Self {
+    /// A guard for `robot` driven with a new command every `period` [s], checking against
+    /// up to `max_points` perceived points without allocating.
+    pub fn new(robot: &RobotModel, period: f64, max_points: usize) -> Self {
         let braking = robot.max_speed / robot.max_accel + robot.max_steer / robot.max_steer_rate;
         let samples = ((period + braking) / SAMPLE).ceil() as usize + 2;
         MotionGuard {
@@ -71,7 +71,7 @@ impl MotionGuard {
             period,
             poses: Vec::with_capacity(samples),
             samples,
-            near: Vec::new(),
+            near: Vec::with_capacity(max_points),
         }
     }
 
@@ -209,7 +209,7 @@ mod tests {
         let robot = hunter();
         let front = 0.98 - 0.165;
         let travel = 0.02 + 0.5;
-        let mut guard = MotionGuard::new(&robot, 0.02);
+        let mut guard = MotionGuard::new(&robot, 0.02, 64);
         let at = |gap: f64| vec![Vector2::new(front + travel + GUARD_FLOOR + gap, 0.0)];
         let (pose, v) = (Pose::new(0.0, 0.0, 0.0), go(1.0, 0.0));
         assert_eq!(guard.check(pose, v, v, &at(0.01)), Ok(()));
@@ -230,7 +230,7 @@ mod tests {
         // The BARN world 280 contact: facing +y, a post of 7.5 cm radius 7 cm from the
         // right side near the rear; a left spin swings the rear-right corner into it.
         let robot = jackal();
-        let mut guard = MotionGuard::new(&robot, 0.02);
+        let mut guard = MotionGuard::new(&robot, 0.02, 64);
         let pose = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
         // The post's surface, sampled as a lidar sees it (points on its near side).
         let centre = Vector2::new(0.215 + 0.07 + 0.075, -0.12);
@@ -253,7 +253,7 @@ mod tests {
     #[test]
     fn inside_the_floor_the_robot_may_move_away_but_not_closer() {
         let robot = hunter();
-        let mut guard = MotionGuard::new(&robot, 0.02);
+        let mut guard = MotionGuard::new(&robot, 0.02, 64);
         let front = 0.98 - 0.165;
         let wall: Vec<_> = (-10..=10)
             .map(|k| Vector2::new(front + 0.01, 0.05 * k as f64))
@@ -270,7 +270,7 @@ mod tests {
     fn skipping_poses_finds_what_checking_every_pose_finds() {
         let mut rng = Rng(7);
         for robot in [jackal(), hunter()] {
-            let mut guard = MotionGuard::new(&robot, 0.02);
+            let mut guard = MotionGuard::new(&robot, 0.02, 64);
             let (mut refused, mut admitted) = (0, 0);
             for _ in 0..300 {
                 let points: Vec<_> = (0..20)

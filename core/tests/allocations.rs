@@ -1,10 +1,12 @@
 //! Pins the heap allocations of one control tick: a counting global allocator observes
-//! `Mpc::step`, `Sensitivity::gradient` and the per-tick helpers over 100 ticks of a robot
+//! `Mpc::step`, `Sensitivity::gradient`, the motion guard's check and the per-tick helpers
+//! over 100 ticks of a robot
 //! driving along a walled corridor, after 5 warm-up ticks.
 
 use nalgebra::Vector2;
 use serp_core::closed_loop::Sensor;
 use serp_core::footprint::Footprint;
+use serp_core::guard::MotionGuard;
 use serp_core::kinematics::{Control, Kinematics, Pose};
 use serp_core::mpc::{Mpc, RefPoint, RobotModel, StepInput};
 use serp_core::params::{ParamId, PlannerParams};
@@ -186,6 +188,25 @@ fn loss_gradient_allocates_nothing() {
         if tick >= WARMUP {
             assert_eq!(allocations, 0, "gradient allocated at tick {tick}");
         }
+        drive.advance();
+    }
+}
+
+#[test]
+fn the_motion_guard_check_allocates_nothing() {
+    let mut drive = Drive::new(2);
+    let mut guard = MotionGuard::new(&drive.robot, 0.02, drive.world.len());
+    for tick in 0..WARMUP + TICKS {
+        drive.prepare();
+        let last = drive.control;
+        drive.step();
+        let (pose, command, world) = (drive.pose, drive.control, &drive.world);
+        let (checked, allocations) = counted(|| guard.check(pose, last, command, world));
+        assert!(
+            checked.is_ok(),
+            "tick {tick}: the corridor leaves room: {checked:?}"
+        );
+        assert_eq!(allocations, 0, "guard allocated at tick {tick}");
         drive.advance();
     }
 }

@@ -152,7 +152,7 @@ impl<B: Base> ControlLoop<B> {
             world: Vec::with_capacity(MAX_POINTS),
             sensor: Sensor::new(params.max_points, perception.range),
             params_version: shared.params.version(),
-            guard: MotionGuard::new(&robot, 1.0 / config.rate),
+            guard: MotionGuard::new(&robot, 1.0 / config.rate, MAX_POINTS),
             was_armed: shared.safety.arming().is_armed(),
             shared,
             base,

@@ -214,7 +214,7 @@ impl Stack {
         let robot = vehicle.robot_model().map_err(|e| e.to_string())?;
         let mpc = Mpc::new(robot, profile.params).map_err(|e| format!("MPC: {e}"))?;
         let recovery = Recovery::new(&mpc)?;
-        let guard = MotionGuard::new(mpc.robot(), 1.0 / profile.control_rate);
+        let guard = MotionGuard::new(mpc.robot(), 1.0 / profile.control_rate, profile.lidar.rays);
         Ok(Stack {
             world,
             vehicle: Vehicle::new(*vehicle, start),
