@@ -710,6 +710,7 @@ mod tests {
                 completion_tokens: 0,
             },
             iterations: 1,
+            selected: Vec::new(),
             latency_ms: 1.0,
         }
     }

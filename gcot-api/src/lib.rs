@@ -131,6 +131,20 @@ impl PlanStep {
     }
 }
 
+/// One element a selection kept, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Selection {
+    /// Index of the sub-task it was selected for, into [`PlanResponse::subtasks`].
+    pub subtask: usize,
+    /// Id of the element (a node of the service's graph).
+    pub id: String,
+    /// The rule that selected it: `named: "…"` (the task names its category),
+    /// `named room: "…"`, `meaning: "…" ranked r of n, cosine c, z z` (embedding
+    /// similarity, the calibrated rule), or `model` when a language model chose it.
+    pub rule: String,
+}
+
 /// Tokens a plan cost.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -179,6 +193,10 @@ pub struct PlanResponse {
     pub tokens: TokenFigures,
     /// Planning iterations (GCOT resamples, SayPlan replans) used.
     pub iterations: u32,
+    /// The elements GCOT's selections kept for the plan, each with the rule that chose
+    /// it (empty for SayPlan, which selects nothing: it plans over the rooms it opened).
+    #[serde(default)]
+    pub selected: Vec<Selection>,
     /// Time spent planning in the service, milliseconds.
     pub latency_ms: f64,
 }

@@ -7,9 +7,11 @@
 //! object that is gone reports `object_missing` when the robot reaches its place. Either
 //! way the engine is asked again, from where the robot stands, with that feedback — up to
 //! [`MAX_REPLANS`] times. The episode succeeds when the targets the robot actually
-//! reached satisfy the task's accepted groups in order ([`Task::accepts`]).
+//! reached satisfy the task's accepted groups in order ([`Task::accepts`]). An
+//! unservable task succeeds only when the engine refuses it as not plannable.
 //!
-//! Figures per method and task kind: success rate, RGTR over all plans (1 − Σ graph
+//! Figures per graph variant (label-only, the headline, and annotated), split (tuned,
+//! held-out), method and task kind: success rate, RGTR over all plans (1 − Σ graph
 //! tokens sent / Σ full-graph tokens), graph tokens and model calls per plan, and the
 //! engine's request latency (median and 95th percentile).
 
@@ -19,13 +21,13 @@ use std::sync::Arc;
 
 use serde::Serialize;
 use serp_embed::TextEmbedder;
-use serp_gcot_api::{Feedback, Method, PlanRequest, PlanResponse, Pose, TargetKind};
+use serp_gcot_api::{ErrorCode, Feedback, Method, PlanRequest, PlanResponse, Pose, TargetKind};
 
 use crate::engine::{Engine, EngineSettings};
 use crate::graph::{EdgeState, SceneGraph};
 use crate::reason::Reasoner;
 use crate::retrieve::RetrievalIndex;
-use crate::suite::{HouseTasks, Task, TaskKind};
+use crate::suite::{HouseTasks, Split, Task, TaskKind, Variant};
 use crate::tokens::TokenCounter;
 
 /// Most replans of one episode after the real world contradicted the plan.
@@ -38,7 +40,11 @@ pub struct Episode {
     pub house: String,
     /// Task id.
     pub task: String,
-    /// Searching or planning.
+    /// Which form of the house was planned over.
+    pub variant: Variant,
+    /// Tuned or held out.
+    pub split: Split,
+    /// Searching, planning or unservable.
     pub kind: TaskKind,
     /// GCOT or SayPlan.
     pub method: Method,
@@ -65,13 +71,17 @@ pub struct Episode {
 /// Summary of a set of episodes.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
+    /// The houses' form.
+    pub variant: Variant,
+    /// Tuned or held out.
+    pub split: Split,
     /// GCOT or SayPlan.
     pub method: Method,
-    /// Searching or planning.
+    /// Searching, planning or unservable.
     pub kind: TaskKind,
     /// Episodes.
     pub episodes: usize,
-    /// Successful episodes / episodes.
+    /// Successful episodes / episodes (for unservable tasks: refused / episodes).
     pub success_rate: f64,
     /// 1 − Σ graph tokens / Σ full-graph tokens over all plans.
     pub rgtr: f64,
@@ -92,6 +102,8 @@ pub struct Summary {
 pub struct HouseRow {
     /// The house's scene name.
     pub house: String,
+    /// The house's form.
+    pub variant: Variant,
     /// GCOT or SayPlan.
     pub method: Method,
     /// Successful episodes / episodes.
@@ -104,25 +116,26 @@ pub struct HouseRow {
     pub latency_p95_ms: f64,
 }
 
-/// Per house and method, in the order houses were run.
+/// Per house, variant and method, in the order houses were run.
 pub fn by_house(episodes: &[Episode], methods: &[Method]) -> Vec<HouseRow> {
-    let mut houses: Vec<&str> = Vec::new();
+    let mut houses: Vec<(&str, Variant)> = Vec::new();
     for e in episodes {
-        if !houses.contains(&e.house.as_str()) {
-            houses.push(&e.house);
+        if !houses.contains(&(e.house.as_str(), e.variant)) {
+            houses.push((&e.house, e.variant));
         }
     }
     let mut rows = Vec::new();
-    for house in houses {
+    for (house, variant) in houses {
         for &method in methods {
             let set: Vec<&Episode> = episodes
                 .iter()
-                .filter(|e| e.house == house && e.method == method)
+                .filter(|e| e.house == house && e.variant == variant && e.method == method)
                 .collect();
             let Some(first) = set.first() else { continue };
-            let s = summary(method, first.kind, &set);
+            let s = summary(first, &set);
             rows.push(HouseRow {
                 house: house.to_owned(),
+                variant,
                 method,
                 success_rate: s.success_rate,
                 rgtr: s.rgtr,
@@ -137,13 +150,14 @@ pub fn by_house(episodes: &[Episode], methods: &[Method]) -> Vec<HouseRow> {
 /// The per-house rows as a markdown table.
 pub fn house_markdown(rows: &[HouseRow]) -> String {
     let mut out = String::from(
-        "| house | full graph tokens | method | SR | RGTR | latency p95 |\n|---|---|---|---|---|---|\n",
+        "| house | graphs | full graph tokens | method | SR | RGTR | latency p95 |\n|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.1} % | {:.1} % | {:.1} ms |",
+            "| {} | {} | {} | {} | {:.1} % | {:.1} % | {:.1} ms |",
             r.house,
+            r.variant.name(),
             r.full_graph_tokens,
             method_name(r.method),
             100.0 * r.success_rate,
@@ -189,7 +203,8 @@ impl Bench {
                     self.counter,
                     self.settings,
                 );
-                let episode = play(&engine, &house.graph, task, method)?;
+                let mut episode = play(&engine, &house.graph, task, method)?;
+                episode.variant = house.variant;
                 engine.await_refresh();
                 done(&episode);
                 episodes.push(episode);
@@ -212,6 +227,8 @@ fn play(
     let mut episode = Episode {
         house: recorded.scene().to_owned(),
         task: task.id.clone(),
+        variant: Variant::Annotated,
+        split: task.split,
         kind: task.kind,
         method,
         success: false,
@@ -238,11 +255,22 @@ fn play(
         let response = match engine.plan(request) {
             Ok(r) => r,
             Err(e) => {
-                episode.error = Some(e.to_string());
+                let refused = e.code == ErrorCode::NotPlannable;
+                episode.success = refused && task.kind == TaskKind::Unservable;
+                if !episode.success {
+                    episode.error = Some(e.to_string());
+                }
                 return Ok(episode);
             }
         };
         book(&mut episode, &response);
+        if task.kind == TaskKind::Unservable {
+            episode.error = Some(format!(
+                "planned {} for what nothing serves",
+                response.plan_text
+            ));
+            return Ok(episode);
+        }
         match walk(
             &engine.graph(),
             &truth,
@@ -322,24 +350,32 @@ fn walk(
     None
 }
 
-/// Summaries per method and task kind, in the order methods were run.
+/// Summaries per variant (label-only first), split, method and task kind, methods in the
+/// order they were run.
 pub fn summarise(episodes: &[Episode], methods: &[Method]) -> Vec<Summary> {
     let mut out = Vec::new();
-    for &method in methods {
-        for kind in [TaskKind::Searching, TaskKind::Planning] {
-            let set: Vec<&Episode> = episodes
-                .iter()
-                .filter(|e| e.method == method && e.kind == kind)
-                .collect();
-            if !set.is_empty() {
-                out.push(summary(method, kind, &set));
+    for variant in Variant::ALL {
+        for split in Split::ALL {
+            for &method in methods {
+                for kind in TaskKind::ALL {
+                    let set: Vec<&Episode> = episodes
+                        .iter()
+                        .filter(|e| {
+                            (e.variant, e.split, e.method, e.kind) == (variant, split, method, kind)
+                        })
+                        .collect();
+                    if let Some(first) = set.first() {
+                        out.push(summary(first, &set));
+                    }
+                }
             }
         }
     }
     out
 }
 
-fn summary(method: Method, kind: TaskKind, set: &[&Episode]) -> Summary {
+/// The figures of `set`, named as its `first` episode.
+fn summary(first: &Episode, set: &[&Episode]) -> Summary {
     let n = set.len() as f64;
     let plans: usize = set.iter().map(|e| e.latency_ms.len()).sum();
     let sent: u64 = set.iter().map(|e| e.graph_tokens).sum();
@@ -358,8 +394,10 @@ fn summary(method: Method, kind: TaskKind, set: &[&Episode]) -> Summary {
         }
     };
     Summary {
-        method,
-        kind,
+        variant: first.variant,
+        split: first.split,
+        method: first.method,
+        kind: first.kind,
         episodes: set.len(),
         success_rate: set.iter().filter(|e| e.success).count() as f64 / n,
         rgtr: if full == 0 {
@@ -387,15 +425,17 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// The summaries as a markdown table.
 pub fn markdown(summaries: &[Summary]) -> String {
     let mut out = String::from(
-        "| method | tasks | n | SR | RGTR | graph tokens / plan | calls / plan | plans / task | latency p50 | p95 |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+        "| graphs | split | method | tasks | n | SR | RGTR | graph tokens / plan | calls / plan | plans / task | latency p50 | p95 |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for s in summaries {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.1} % | {:.1} % | {:.0} | {:.1} | {:.2} | {:.1} ms | {:.1} ms |",
+            "| {} | {} | {} | {} | {} | {:.1} % | {:.1} % | {:.0} | {:.1} | {:.2} | {:.1} ms | {:.1} ms |",
+            s.variant.name(),
+            s.split.name(),
             method_name(s.method),
-            kind_name(s.kind),
+            s.kind.name(),
             s.episodes,
             100.0 * s.success_rate,
             100.0 * s.rgtr,
@@ -414,13 +454,6 @@ pub fn method_name(method: Method) -> &'static str {
     match method {
         Method::Gcot => "GCOT",
         Method::Sayplan => "SayPlan",
-    }
-}
-
-fn kind_name(kind: TaskKind) -> &'static str {
-    match kind {
-        TaskKind::Searching => "searching",
-        TaskKind::Planning => "planning",
     }
 }
 

@@ -315,6 +315,7 @@ impl Engine {
                 completion_tokens: planned.usage.completion_tokens,
             },
             iterations: planned.iterations,
+            selected: planned.selected,
             latency_ms: started.elapsed().as_secs_f64() * 1e3,
         }
     }

@@ -19,6 +19,8 @@
 
 use std::collections::BTreeSet;
 
+use serp_gcot_api::Selection;
+
 use crate::decompose::{MAX_SUBTASKS, has_word};
 use crate::features::element_line;
 use crate::graph::SceneGraph;
@@ -40,6 +42,8 @@ struct Subtask {
     rejected: BTreeSet<String>,
     /// The nodes to visit and the distilled graph they were planned over, once planned.
     planned: Option<(Vec<String>, GraphView)>,
+    /// What the planning selection kept.
+    selected: Vec<String>,
 }
 
 /// A GCOT request: plans `task` from room `start_room` over `scene`.
@@ -172,7 +176,10 @@ impl Gcot<'_> {
         let view = GraphView::subset(graph, &selected)
             .map_err(|e| PlanFailure::NotPlannable(e.to_string()))?;
         match self.plan_over(task, start_room, s, &view, notes, account)? {
-            Some(visit) => s.planned = Some((visit, view)),
+            Some(visit) => {
+                s.planned = Some((visit, view));
+                s.selected = selected;
+            }
             None => s.rejected.extend(selected),
         }
         Ok(())
@@ -258,7 +265,17 @@ impl Gcot<'_> {
         let graph: &SceneGraph = self.scene.graph;
         let mut visits = Vec::new();
         let mut distilled: BTreeSet<String> = BTreeSet::new();
+        let mut selected = Vec::new();
         for (j, s) in subtasks.into_iter().enumerate() {
+            for id in s.selected {
+                let rule = self.reasoner.selection_rule(&s.text, &id, graph);
+                let rule = rule.unwrap_or_else(|| "model".to_owned());
+                selected.push(Selection {
+                    subtask: j,
+                    id,
+                    rule,
+                });
+            }
             if let Some((ids, view)) = s.planned {
                 distilled.extend(view.ids().map(str::to_owned));
                 visits.push(Visits { subtask: j, ids });
@@ -275,6 +292,7 @@ impl Gcot<'_> {
             rgtr: account.rgtr,
             usage: account.usage,
             iterations,
+            selected,
         })
     }
 }

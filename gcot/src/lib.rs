@@ -14,6 +14,10 @@
 //! - [`load`]: the hierarchical JSON format (read and write) and the HOV-SG export
 //!   directory layout;
 //! - [`error`]: errors that say what was wrong and in which file and field;
+//! - [`vocabulary`]: labels as words (`snake_case` split, plurals, household synonyms);
+//! - [`intent`]: what a sub-task names — categories, rooms, floors — in those words;
+//! - [`meaning`]: the categories that serve a goal naming none, by embedding similarity
+//!   and a calibrated acceptance rule;
 //! - [`features`]: Element_Feature, one line of semantic attributes per node;
 //! - [`retrieve`]: Retrieve_Element, top-k similarity over those lines with any
 //!   [`serp_embed::TextEmbedder`] (MiniLM with the `minilm` feature);
@@ -29,7 +33,7 @@
 //!   question and answer types;
 //! - [`offline`]: [`OfflineReasoner`], every step deterministic from the graph and the
 //!   embeddings (the default), with [`decompose`](mod@decompose)'s split of an
-//!   instruction and the search intent of each sub-task;
+//!   instruction, the [`intent`] of each sub-task and the [`meaning`] rule;
 //! - [`model_reasoner`]: [`ModelReasoner`], every step asked of a chat model over the
 //!   OpenAI-compatible API (strict JSON schemas, answers validated against what was shown);
 //! - [`gcot`]: the GCOT loop (retrieve, select, distil 𝒢̂, plan, resample, merge);
@@ -45,6 +49,7 @@
 //! #![warn(missing_docs)]
 
 pub mod bench;
+pub mod calibrate;
 mod connections;
 pub mod decompose;
 pub mod engine;
@@ -52,7 +57,9 @@ pub mod error;
 pub mod features;
 pub mod gcot;
 pub mod graph;
+pub mod intent;
 pub mod load;
+pub mod meaning;
 pub mod model_reasoner;
 pub mod offline;
 pub mod plan;
@@ -67,15 +74,18 @@ pub mod service;
 pub mod suite;
 pub mod tokens;
 pub mod view;
+pub mod vocabulary;
 
-pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, has_word, search_intent};
+pub use decompose::{MAX_SUBTASKS, decompose, has_word};
 pub use engine::{Engine, EngineSettings};
 pub use error::{FileErrorKind, GraphError, GraphFileError};
 pub use features::{element_line, feature_text};
 pub use gcot::{DEFAULT_TOP_K, Gcot};
 pub use graph::{Edge, EdgeState, Node, NodeKind, SceneGraph, Vec3};
+pub use intent::{SearchIntent, search_intent};
 pub use load::hovsg::{DEFAULT_TOUCH_TOLERANCE, load_hovsg};
 pub use load::json::{load_json, parse_json, save_json, to_json};
+pub use meaning::{MeaningRule, Ranked};
 pub use model_reasoner::ModelReasoner;
 pub use offline::OfflineReasoner;
 pub use plan::{Infeasible, Visits, assemble, plan_text, room_at};
@@ -90,7 +100,8 @@ pub use route::Route;
 pub use sayplan::{MAX_REPLANS, SayPlan};
 pub use service::{PlanHandler, ServiceSettings, router, serve};
 pub use suite::{
-    HouseTasks, PhysicalFailure, SemanticFailure, Task, TaskKind, load_suite, load_tasks,
+    HouseTasks, PhysicalFailure, SemanticFailure, Split, Task, TaskKind, Variant, load_suite,
+    load_tasks,
 };
 pub use tokens::{Encoding, Rgtr, TokenCounter};
 pub use view::{GRAPH_FORMAT, GraphView};

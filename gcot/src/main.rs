@@ -21,11 +21,12 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use serp_embed::{HashEmbedder, TextEmbedder};
 use serp_gcot::bench::{Bench, Progress, by_house, house_markdown, markdown, summarise};
 use serp_gcot::service::{ServiceSettings, serve};
-use serp_gcot::suite::load_suite;
+use serp_gcot::suite::{Split, Variant, load_suite};
 use serp_gcot::{
     DEFAULT_TOUCH_TOLERANCE, Engine, EngineSettings, Limits, ModelReasoner, OfflineReasoner,
     Reasoner, SceneGraph, TokenCounter, load_hovsg, load_json,
 };
+use serp_gcot::{MeaningRule, calibrate};
 use serp_gcot_api::Method;
 use serp_llm::{OpenAiClient, OpenAiSettings};
 
@@ -149,8 +150,37 @@ struct BenchArgs {
     /// Where to write bench.md and bench.json.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Which form of the houses to plan over.
+    #[arg(long, value_enum, default_value_t = VariantArg::Both)]
+    variant: VariantArg,
+    /// Instead of the bench: search the offline reasoner's meaning rule on the tuned
+    /// split of the label-only houses and print the best rules with their held-out
+    /// scores, and the calibrated rule's.
+    #[arg(long)]
+    calibrate: bool,
     #[command(flatten)]
     planning: PlanningArgs,
+}
+
+/// The suite's house forms a bench run plans over.
+#[derive(Clone, Copy, ValueEnum)]
+enum VariantArg {
+    /// Label-only houses (the headline), then annotated ones.
+    Both,
+    /// Objects with a label, a position and a size only, as builders output them.
+    LabelOnly,
+    /// Objects with affordances and descriptions too.
+    Annotated,
+}
+
+impl VariantArg {
+    fn variants(self) -> Vec<Variant> {
+        match self {
+            Self::Both => Variant::ALL.to_vec(),
+            Self::LabelOnly => vec![Variant::LabelOnly],
+            Self::Annotated => vec![Variant::Annotated],
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -231,8 +261,14 @@ fn run_serve(args: ServeArgs) -> Result<(), String> {
 }
 
 fn run_bench(args: BenchArgs) -> Result<(), String> {
+    if args.calibrate {
+        return run_calibrate(&args);
+    }
     let (embedder, reasoner) = planning_parts(&args.planning)?;
-    let suite = load_suite(&args.suite).map_err(|e| e.to_string())?;
+    let mut suite = Vec::new();
+    for variant in args.variant.variants() {
+        suite.extend(load_suite(&args.suite, variant).map_err(|e| e.to_string())?);
+    }
     let methods = vec![Method::Gcot, Method::Sayplan];
     let bench = Bench {
         embedder,
@@ -251,7 +287,7 @@ fn run_bench(args: BenchArgs) -> Result<(), String> {
     let houses = by_house(&episodes, &methods);
     let table = format!("{}\n{}", markdown(&summaries), house_markdown(&houses));
     let header = format!(
-        "{} houses, {} episodes; embedder {}, reasoner {}, {}\n\n",
+        "{} house graphs, {} episodes; embedder {}, reasoner {}, {}\n\n",
         suite.len(),
         episodes.len(),
         bench.embedder.name(),
@@ -265,6 +301,31 @@ fn run_bench(args: BenchArgs) -> Result<(), String> {
         let json =
             serde_json::json!({"summaries": summaries, "houses": houses, "episodes": episodes});
         write(&out.join("bench.json"), &format!("{json:#}\n"))?;
+    }
+    Ok(())
+}
+
+fn run_calibrate(args: &BenchArgs) -> Result<(), String> {
+    let embedder = embedder(&args.planning)?;
+    let reasoner = OfflineReasoner::new(embedder.clone(), Some(args.planning.robot_width));
+    let suite = load_suite(&args.suite, Variant::LabelOnly).map_err(|e| e.to_string())?;
+    let cases = calibrate::cases(&suite, &reasoner)?;
+    let line = |rule: &MeaningRule, what: &str| {
+        let (t, tn) = calibrate::score(&cases, Split::Tuned, rule);
+        let (h, hn) = calibrate::score(&cases, Split::HeldOut, rule);
+        println!(
+            "| {what} | {:.2} | {:.1} | {:.2} | {t}/{tn} | {h}/{hn} |",
+            rule.min_cosine, rule.min_z, rule.band
+        );
+    };
+    println!(
+        "meaning cases on label-only houses; embedder {}\n",
+        embedder.name()
+    );
+    println!("| rule | min cosine | min z | band | tuned | held-out |\n|---|---|---|---|---|---|");
+    line(&MeaningRule::for_embedder(embedder.name()), "calibrated");
+    for (rule, _) in calibrate::search(&cases, Split::Tuned).iter().take(8) {
+        line(rule, "grid");
     }
     Ok(())
 }

@@ -2,39 +2,54 @@
 //! graph and the embeddings, with no language model.
 //!
 //! It is the service's default and the bench's reference, so that plans, token figures
-//! and success rates are reproducible on any machine. It reads a goal the way
-//! [`search_intent`] does — the object categories, rooms, floors and affordances of the
-//! graph that the words name — with its main clause and its reason apart ("sit down
-//! because you are tired" wants a seat; the reason only ranks the seats), and answers:
+//! and success rates are reproducible on any machine. It reads a goal with its main
+//! clause and its reason apart ("sit down because you are tired" wants a seat; the reason
+//! only speaks when the main clause says nothing), and finds what serves it by one of
+//! four rules, which every selection names:
+//!
+//! - **named**: the goal names a category in any of its names ([`search_intent`]:
+//!   `snake_case` split, plurals, household synonyms — "the fridge" finds
+//!   `refrigerator`): the objects of those categories, in the rooms and floors it names;
+//! - **afforded**: the graph records affordances and the goal says one ("wash" where
+//!   sinks afford `wash`): the objects affording it — annotated graphs are read by their
+//!   own vocabulary whatever the embedder;
+//! - **room**: it names a room and asks for nothing in it: that room;
+//! - **meaning**: it names no category but says what it wants ("I want to play some
+//!   sports"): the categories [`crate::meaning`] accepts by embedding similarity (within
+//!   the rooms it names). When the rule accepts none, nothing serves the goal and it is
+//!   not plannable: the offline reasoner does not guess.
+//!
+//! Its answers:
 //!
 //! - **decompose**: [`decompose`]'s split on sequence words;
-//! - **select**: the candidates whose category the goal names, else those affording what
-//!   it asks, kept to the rooms it names; a goal naming only rooms selects those rooms;
-//!   a goal naming nothing the graph knows selects nothing (it is not plannable: the
-//!   offline reasoner does not guess);
-//! - **plan**: per goal of the question, the matching node of the shown graph with the
+//! - **select**: the candidates that serve the sub-task;
+//! - **plan**: per goal of the question, the serving node of the shown graph with the
 //!   shortest open route from where the robot is (a room, then the object in it), or
 //!   "not plannable" saying what is missing or blocked;
 //! - **explore** (SayPlan): contract an expanded room that serves no goal, else expand
 //!   the room most likely to serve the first goal not yet served — a room the goal
-//!   names, else the unexplored room whose category is most similar to the goal (cosine
-//!   of embeddings) — else done.
+//!   names, else the unexplored room whose category is most similar to the goal and
+//!   what serves it (cosine of embeddings) — else done.
 //!
 //! Only what a question shows is used for its answer, except passages, which routes
-//! always see in full (routes are computed, not reasoned).
+//! always see in full (routes are computed, not reasoned), and the graph's vocabulary of
+//! labels, which the meaning rule ranks against.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, PoisonError};
 
 use serp_embed::{TextEmbedder, cosine};
 
-use crate::decompose::{SearchIntent, decompose, search_intent};
+use crate::decompose::decompose;
 use crate::graph::{Node, NodeKind, SceneGraph};
+use crate::intent::{SearchIntent, object_tags, search_intent, words_of};
+use crate::meaning::{MeaningRule, Ranked, accept, category_text, rank};
 use crate::reason::{
-    Answer, Candidate, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner,
+    Answer, Explore, ExploreQuestion, PlanAnswer, PlanQuestion, ReasonError, Reasoner,
     SelectQuestion,
 };
 use crate::view::GraphView;
+use crate::vocabulary::label_words;
 
 /// The memory line SayPlan records when it expands `room` (the offline reasoner reads it
 /// back to know which rooms were explored).
@@ -46,90 +61,275 @@ pub fn expanded_note(room: &str) -> String {
 pub struct OfflineReasoner {
     embedder: Arc<dyn TextEmbedder>,
     robot_width: Option<f64>,
-    /// Embeddings of room categories, by text: SayPlan asks about the same rooms often.
-    tag_vectors: Mutex<HashMap<String, Vec<f32>>>,
+    rule: MeaningRule,
+    /// Embeddings by text (goals, category and room texts): the same few are asked about
+    /// often. Emptied when it holds [`VECTOR_CACHE`] texts, so memory stays bounded.
+    vectors: Mutex<HashMap<String, Vec<f32>>>,
 }
 
-/// How well a node serves a goal; higher is better, `None` not at all.
-type Score = Option<u16>;
+/// Most texts whose embeddings are kept.
+const VECTOR_CACHE: usize = 4096;
 
-/// The score of an object whose category the goal names: above any count of afforded
-/// actions.
-const TAG_MATCH: u16 = 1000;
-
-/// Most candidates one selection keeps (the most similar of the best-serving ones): an
+/// Most candidates one selection keeps (the most similar of the serving ones): an
 /// answerer names the few it would use, not every match.
 pub const MAX_SELECTED: usize = 2;
 
 /// Words that open a reason clause.
 const REASON_WORDS: [&str; 3] = ["since", "because", "cause"];
 
-/// A goal read as what it asks (its main clause) and why (its reason clause): "find
-/// somewhere to sit because your legs are tired" asks for a seat, not a bed. A node must
-/// serve the main clause; the reason only ranks the nodes that do.
+/// What serves a goal, and by which rule.
+#[derive(Debug, Clone)]
+enum Serves {
+    /// The objects of the categories the goal names.
+    Named,
+    /// The objects the graph records as affording this action, which the goal says
+    /// ("wash" in "wash your hands" where sinks afford `wash`).
+    Afforded(String),
+    /// The rooms it names.
+    Room,
+    /// The categories of the meaning rule.
+    Meaning(Vec<Ranked>),
+    /// Nothing: the goal names nothing of the graph and the meaning rule accepted no
+    /// category; the closest one, for the reason.
+    Nothing(Option<Ranked>),
+}
+
+/// A goal as the offline reasoner reads it: what it names, and what serves it.
 struct Goal {
-    main: SearchIntent,
-    reason: SearchIntent,
+    intent: SearchIntent,
+    serves: Serves,
 }
 
 impl Goal {
-    /// Reads `text` against `graph`'s vocabulary.
-    fn read(text: &str, graph: &SceneGraph) -> Self {
-        let words: Vec<&str> = text.split_whitespace().collect();
-        let bare = |w: &str| {
-            w.trim_matches(|c: char| !c.is_alphanumeric())
-                .to_lowercase()
-        };
-        let at = words
-            .iter()
-            .position(|w| REASON_WORDS.contains(&bare(w).as_str()));
-        let (main, reason) = match at {
-            None => (words.join(" "), String::new()),
-            // "since lunch has gone cold, warm up the leftovers": the reason ends at the comma.
-            Some(0) => match words.iter().position(|w| w.ends_with(',')) {
-                Some(comma) => (words[comma + 1..].join(" "), words[..=comma].join(" ")),
-                None => (words.join(" "), String::new()),
-            },
-            Some(i) => (words[..i].join(" "), words[i..].join(" ")),
-        };
-        let main = search_intent(&main, graph);
-        let reason = search_intent(&reason, graph);
-        if main.is_empty() {
-            Self {
-                main: reason,
-                reason: SearchIntent::default(),
+    /// Whether nothing serves the goal.
+    fn is_empty(&self) -> bool {
+        matches!(self.serves, Serves::Nothing(_))
+    }
+
+    /// Whether `node` serves the goal.
+    fn serves(&self, graph: &SceneGraph, node: &Node) -> bool {
+        let intent = &self.intent;
+        match (graph.kind(&node.id), &self.serves) {
+            (Some(NodeKind::Room), Serves::Room) => intent.rooms.contains(&node.id),
+            (Some(NodeKind::Object), Serves::Named) => {
+                intent.tags.contains(&node.tag) && within(graph, intent, node)
             }
-        } else {
-            Self { main, reason }
+            (Some(NodeKind::Object), Serves::Afforded(action)) => {
+                node.affordances.contains(action) && within(graph, intent, node)
+            }
+            (Some(NodeKind::Object), Serves::Meaning(accepted)) => {
+                accepted.iter().any(|r| r.tag == node.tag) && within(graph, intent, node)
+            }
+            _ => false,
         }
     }
 
-    /// Whether the goal names nothing the graph knows.
-    fn is_empty(&self) -> bool {
-        self.main.is_empty()
+    /// Which rule makes `node` serve the goal, for the response.
+    fn rule(&self, node: &Node) -> String {
+        match &self.serves {
+            Serves::Named => format!("named: \"{}\"", label_words(&node.tag)),
+            Serves::Room => format!("named room: \"{}\"", label_words(&node.tag)),
+            Serves::Afforded(action) => format!("afforded: \"{action}\""),
+            Serves::Meaning(accepted) => accepted
+                .iter()
+                .find(|r| r.tag == node.tag)
+                .map_or_else(|| "meaning".to_owned(), Ranked::rule_text),
+            Serves::Nothing(_) => "none".to_owned(),
+        }
     }
 
-    /// How well `node` serves the goal: twice its main-clause score plus its reason
-    /// score, or `None` when it does not serve the main clause.
-    fn score(&self, graph: &SceneGraph, node: &Node) -> Score {
-        let main = score(graph, &self.main, node)?;
-        Some(2 * main + score(graph, &self.reason, node).unwrap_or(0))
+    /// What the goal asks for, in words, for a "not plannable" reason.
+    fn describe(&self) -> String {
+        let intent = &self.intent;
+        let what = match &self.serves {
+            Serves::Named => format!("is a {}", words_list(&intent.tags)),
+            Serves::Room => format!("is {}", intent.rooms.join(" or ")),
+            Serves::Afforded(action) => format!("affords {action}"),
+            Serves::Meaning(accepted) => {
+                let tags: Vec<String> = accepted.iter().map(|r| r.tag.clone()).collect();
+                format!("serves it (a {})", words_list(&tags))
+            }
+            Serves::Nothing(_) => "serves it".to_owned(),
+        };
+        match (&self.serves, intent.rooms.is_empty()) {
+            (Serves::Room, _) | (_, true) => what,
+            (_, false) => format!("{what} in {}", intent.rooms.join(" or ")),
+        }
+    }
+}
+
+/// The first of `words` that says an affordance the graph records ("washing"
+/// says `wash`), if any: the graph's own vocabulary, so annotated graphs are read by it
+/// whatever the embedder.
+fn said_affordance(words: &[String], graph: &SceneGraph) -> Option<String> {
+    let mut vocabulary: Vec<&str> = Vec::new();
+    for node in graph.rooms().chain(graph.objects()) {
+        for a in &node.affordances {
+            if !vocabulary.contains(&a.as_str()) {
+                vocabulary.push(a);
+            }
+        }
+    }
+    words.iter().find_map(|word| {
+        vocabulary
+            .iter()
+            .find(|a| inflects(word, a))
+            .map(|a| (*a).to_owned())
+    })
+}
+
+/// Whether `word` is `base` or an inflection of it ("-s", "-es", "-ed", "-d", "-ing").
+fn inflects(word: &str, base: &str) -> bool {
+    let Some(rest) = word.strip_prefix(base) else {
+        return base
+            .strip_suffix('e')
+            .and_then(|stem| word.strip_prefix(stem))
+            .is_some_and(|rest| rest == "ing");
+    };
+    matches!(rest, "" | "s" | "es" | "ed" | "d" | "ing")
+}
+
+/// Whether object `node` lies in the rooms and on the floors `intent` names.
+fn within(graph: &SceneGraph, intent: &SearchIntent, node: &Node) -> bool {
+    let Ok(room) = graph.object_room(&node.id) else {
+        return false;
+    };
+    let on_floor = || {
+        graph
+            .room_floor(&room.id)
+            .is_ok_and(|f| intent.floors.contains(&f.id))
+    };
+    (intent.rooms.is_empty() || intent.rooms.contains(&room.id))
+        && (intent.floors.is_empty() || on_floor())
+}
+
+/// Tags as words, "a or b".
+fn words_list(tags: &[String]) -> String {
+    let words: Vec<String> = tags.iter().map(|t| label_words(t)).collect();
+    words.join(" or ")
+}
+
+/// `text` as its main clause and its reason clause: "find somewhere to sit because your
+/// legs are tired" asks for a seat, not a bed.
+fn clauses(text: &str) -> (String, String) {
+    let words: Vec<&str> = text.split_whitespace().collect();
+    let bare = |w: &str| {
+        w.trim_matches(|c: char| !c.is_alphanumeric())
+            .to_lowercase()
+    };
+    let at = words
+        .iter()
+        .position(|w| REASON_WORDS.contains(&bare(w).as_str()));
+    match at {
+        None => (words.join(" "), String::new()),
+        // "since lunch has gone cold, warm up the leftovers": the reason ends at the comma.
+        Some(0) => match words.iter().position(|w| w.ends_with(',')) {
+            Some(comma) => (words[comma + 1..].join(" "), words[..=comma].join(" ")),
+            None => (words.join(" "), String::new()),
+        },
+        Some(i) => (words[..i].join(" "), words[i..].join(" ")),
     }
 }
 
 impl OfflineReasoner {
-    /// A reasoner that ranks rooms with `embedder` and routes through passages at least
-    /// `robot_width` metres wide (`None`: any).
+    /// A reasoner that embeds with `embedder`, accepts meanings by the rule calibrated
+    /// for it ([`MeaningRule::for_embedder`]: none for an embedder without a calibration)
+    /// and routes through passages at least `robot_width` metres wide (`None`: any).
     pub fn new(embedder: Arc<dyn TextEmbedder>, robot_width: Option<f64>) -> Self {
+        let rule = MeaningRule::for_embedder(embedder.name());
+        Self::with_rule(embedder, robot_width, rule)
+    }
+
+    /// [`OfflineReasoner::new`] with another meaning rule (calibration).
+    pub fn with_rule(
+        embedder: Arc<dyn TextEmbedder>,
+        robot_width: Option<f64>,
+        rule: MeaningRule,
+    ) -> Self {
         Self {
             embedder,
             robot_width,
-            tag_vectors: Mutex::new(HashMap::new()),
+            rule,
+            vectors: Mutex::new(HashMap::new()),
         }
     }
 
-    /// The shown node serving `intent` best with the shortest route from `here`, and
-    /// the room the robot is in once there; or why there is none.
+    /// Reads goal `text` against `graph`.
+    fn read(&self, text: &str, graph: &SceneGraph) -> Result<Goal, ReasonError> {
+        let (intent, ranking) = self.understand(text, graph)?;
+        // The action is said in the main clause, else in the reason ("rest because I
+        // lack sleep").
+        let (main, reason) = clauses(text);
+        let mut said = words_of(&main);
+        said.extend(words_of(&reason));
+        let action = said_affordance(&said, graph);
+        let serves = match (ranking, action) {
+            (None, _) if !intent.tags.is_empty() => Serves::Named,
+            (_, Some(action)) => Serves::Afforded(action),
+            (None, None) if intent.is_room_goal() => Serves::Room,
+            (None, None) => Serves::Nothing(None),
+            (Some(ranking), None) => {
+                let eligible: Vec<&str> = ranking
+                    .iter()
+                    .filter(|(_, e)| *e)
+                    .map(|(r, _)| r.tag.as_str())
+                    .collect();
+                let ranked: Vec<Ranked> = ranking.iter().map(|(r, _)| r.clone()).collect();
+                let accepted = accept(&ranked, |t| eligible.contains(&t), &self.rule);
+                match (accepted.is_empty(), intent.rooms.is_empty()) {
+                    (false, _) => Serves::Meaning(accepted),
+                    // "relax in the living room" with nothing that stands out: the room.
+                    (true, false) => Serves::Room,
+                    (true, true) => Serves::Nothing(ranked.into_iter().next()),
+                }
+            }
+        };
+        Ok(Goal { intent, serves })
+    }
+
+    /// What goal `text` names in `graph`, and — when it names no category and asks for
+    /// more than a room — the graph's categories ranked by meaning against it, each
+    /// marked whether it may serve (has an object in the rooms and floors named).
+    #[allow(clippy::type_complexity)]
+    pub fn understand(
+        &self,
+        text: &str,
+        graph: &SceneGraph,
+    ) -> Result<(SearchIntent, Option<Vec<(Ranked, bool)>>), ReasonError> {
+        let (main, reason) = clauses(text);
+        let (said, intent) = match search_intent(&main, graph) {
+            intent if intent.is_empty() => (reason.clone(), search_intent(&reason, graph)),
+            intent => (main, intent),
+        };
+        if !intent.tags.is_empty() || intent.is_room_goal() || intent.content.is_empty() {
+            return Ok((intent, None));
+        }
+        let ranking = self
+            .rank(&said, graph)?
+            .into_iter()
+            .map(|r| {
+                let eligible = graph
+                    .objects()
+                    .any(|o| o.tag == r.tag && within(graph, &intent, o));
+                (r, eligible)
+            })
+            .collect();
+        Ok((intent, Some(ranking)))
+    }
+
+    /// The graph's object categories ranked by meaning against `text`.
+    fn rank(&self, text: &str, graph: &SceneGraph) -> Result<Vec<Ranked>, ReasonError> {
+        let goal = self.vector(text)?;
+        let mut cosines = Vec::new();
+        for tag in object_tags(graph) {
+            let v = self.vector(&category_text(graph, tag))?;
+            cosines.push((tag.to_owned(), cosine(&goal, &v)));
+        }
+        Ok(rank(cosines))
+    }
+
+    /// The shown node serving `goal` with the shortest route from `here`, and the room
+    /// the robot is in once there; or why there is none.
     fn best_target(
         &self,
         graph: &SceneGraph,
@@ -137,19 +337,19 @@ impl OfflineReasoner {
         goal: &Goal,
         here: &str,
     ) -> Result<(String, String), String> {
-        let intent = &goal.main;
-        let scored: Vec<(u16, &Node)> = shown
+        let serving: Vec<&Node> = shown
             .iter()
-            .filter_map(|n| goal.score(graph, n).map(|s| (s, *n)))
+            .copied()
+            .filter(|n| goal.serves(graph, n))
             .collect();
-        let Some(best) = scored.iter().map(|(s, _)| *s).max() else {
+        if serving.is_empty() {
             return Err(format!(
                 "the graph shown has nothing that {}",
-                describe(intent)
+                goal.describe()
             ));
-        };
+        }
         let mut nearest: Option<(f64, String, String)> = None;
-        for (_, node) in scored.iter().filter(|(s, _)| *s == best) {
+        for node in serving {
             let Some(room) = room_of(graph, &node.id) else {
                 continue;
             };
@@ -163,20 +363,20 @@ impl OfflineReasoner {
         nearest.map(|(_, id, room)| (id, room)).ok_or_else(|| {
             format!(
                 "every node that {} is behind a blocked passage",
-                describe(intent)
+                goal.describe()
             )
         })
     }
 
-    /// The unexplored room to expand for `intent` (text `goal`), most promising first.
+    /// The unexplored room to expand for `goal` (text `text`), most promising first.
     fn room_to_expand(
         &self,
         graph: &SceneGraph,
-        goal: &str,
-        intent: &SearchIntent,
+        text: &str,
+        goal: &Goal,
         explored: &dyn Fn(&str) -> bool,
     ) -> Result<Option<String>, ReasonError> {
-        if let Some(room) = intent.rooms.iter().find(|r| !explored(r)) {
+        if let Some(room) = goal.intent.rooms.iter().find(|r| !explored(r)) {
             return Ok(Some(room.clone()));
         }
         let open: Vec<&Node> = graph.rooms().filter(|r| !explored(&r.id)).collect();
@@ -184,15 +384,15 @@ impl OfflineReasoner {
             return Ok(None);
         }
         // What the goal is about, in the words a room's category would share.
-        let about = [
-            goal.to_owned(),
-            intent.tags.join(" "),
-            intent.affordances.join(" "),
-        ];
+        let mut about = vec![text.to_owned()];
+        about.extend(goal.intent.tags.iter().map(|t| label_words(t)));
+        if let Serves::Meaning(accepted) = &goal.serves {
+            about.extend(accepted.iter().map(|r| label_words(&r.tag)));
+        }
         let g = self.vector(about.join(" ").trim())?;
         let mut best: Option<(f32, &Node)> = None;
         for room in open {
-            let s = cosine(&g, &self.vector(&room.tag)?);
+            let s = cosine(&g, &self.vector(&label_words(&room.tag))?);
             if best.is_none_or(|(b, _)| s > b) {
                 best = Some((s, room));
             }
@@ -202,10 +402,7 @@ impl OfflineReasoner {
 
     /// The embedding of `text`, cached.
     fn vector(&self, text: &str) -> Result<Vec<f32>, ReasonError> {
-        let mut cache = self
-            .tag_vectors
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner);
+        let mut cache = self.vectors.lock().unwrap_or_else(PoisonError::into_inner);
         if let Some(v) = cache.get(text) {
             return Ok(v.clone());
         }
@@ -213,6 +410,9 @@ impl OfflineReasoner {
             .embedder
             .embed(text)
             .map_err(|e| ReasonError::Invalid(format!("cannot embed {text:?}: {e}")))?;
+        if cache.len() >= VECTOR_CACHE {
+            cache.clear();
+        }
         cache.insert(text.to_owned(), v.clone());
         Ok(v)
     }
@@ -231,62 +431,57 @@ impl Reasoner for OfflineReasoner {
         Ok(Answer::free(parts))
     }
 
-    /// The elements the sub-task's main clause asks for, as the paper's decomposition
-    /// names them ("[bathroom, sink]"): its categories, rooms, the categories of the
-    /// graph that afford its actions, "affords …" and its floors — the words of the
-    /// feature texts — or the sub-task itself when it names none.
+    /// The elements that serve the sub-task, as the paper's decomposition names them
+    /// ("[bathroom, sink]"): the serving categories in words, the rooms named and "on"
+    /// the floors named — the words of the feature texts — or the sub-task itself when
+    /// nothing serves it.
     fn retrieval_query(&self, subtask: &str, graph: &SceneGraph) -> String {
-        let main = Goal::read(subtask, graph).main;
-        if main.is_empty() {
+        let Ok(goal) = self.read(subtask, graph) else {
             return subtask.to_owned();
-        }
-        let mut query = main.tags.clone();
+        };
+        let mut query: Vec<String> = match &goal.serves {
+            Serves::Named => goal.intent.tags.iter().map(|t| label_words(t)).collect(),
+            Serves::Meaning(accepted) => accepted.iter().map(|r| label_words(&r.tag)).collect(),
+            Serves::Afforded(action) => {
+                let mut tags: Vec<String> = Vec::new();
+                for object in graph.objects().filter(|o| o.affordances.contains(action)) {
+                    let words = label_words(&object.tag);
+                    if !tags.contains(&words) {
+                        tags.push(words);
+                    }
+                }
+                tags.push(format!("affords {action}"));
+                tags
+            }
+            Serves::Room => Vec::new(),
+            Serves::Nothing(_) => return subtask.to_owned(),
+        };
         query.extend(
-            main.rooms
+            goal.intent
+                .rooms
                 .iter()
                 .filter_map(|r| graph.node(r))
-                .map(|r| r.tag.clone()),
+                .map(|r| label_words(&r.tag)),
         );
-        // The categories that afford the action, as a reader who knows the house would
-        // think of them ("put on the match" → television).
-        for object in graph.objects() {
-            let affords = object
-                .affordances
-                .iter()
-                .any(|a| main.affordances.contains(a));
-            if affords && !query.contains(&object.tag) {
-                query.push(object.tag.clone());
-            }
-        }
-        if !main.affordances.is_empty() {
-            query.push(format!("affords {}", main.affordances.join(", ")));
-        }
-        query.extend(main.floors.iter().map(|f| format!("on {f}")));
+        query.extend(goal.intent.floors.iter().map(|f| format!("on {f}")));
         query.join(", ")
     }
 
     fn select(&self, q: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError> {
-        let goal = Goal::read(q.subtask, q.graph);
-        if goal.is_empty() {
-            // Nothing the graph knows is named: no candidate is chosen by a guess.
-            return Ok(Answer::free(Vec::new()));
-        }
-        let scored: Vec<(u16, &Candidate)> = q
+        let goal = self.read(q.subtask, q.graph)?;
+        let selected = q
             .candidates
             .iter()
-            .filter_map(|c| {
-                let node = q.graph.node(&c.id)?;
-                goal.score(q.graph, node).map(|s| (s, c))
-            })
-            .collect();
-        let best = scored.iter().map(|(s, _)| *s).max();
-        let selected = scored
-            .iter()
-            .filter(|(s, _)| Some(*s) == best)
+            .filter(|c| q.graph.node(&c.id).is_some_and(|n| goal.serves(q.graph, n)))
             .take(MAX_SELECTED)
-            .map(|(_, c)| c.id.clone())
+            .map(|c| c.id.clone())
             .collect();
         Ok(Answer::free(selected))
+    }
+
+    fn selection_rule(&self, subtask: &str, id: &str, graph: &SceneGraph) -> Option<String> {
+        let goal = self.read(subtask, graph).ok()?;
+        graph.node(id).map(|node| goal.rule(node))
     }
 
     fn plan(&self, q: &PlanQuestion<'_>) -> Result<Answer<PlanAnswer>, ReasonError> {
@@ -296,17 +491,13 @@ impl Reasoner for OfflineReasoner {
             .map(str::to_owned)
             .or_else(|| q.graph.rooms().next().map(|r| r.id.clone()))
         else {
-            return Ok(Answer::free(PlanAnswer::NotPlannable(
-                "the graph has no room".into(),
-            )));
+            return Ok(not_plannable("the graph has no room".into()));
         };
         let mut visit = Vec::new();
         for part in decompose(q.goal) {
-            let goal = Goal::read(&part, q.graph);
-            if goal.is_empty() {
-                return Ok(not_plannable(format!(
-                    "{part:?} names nothing the graph has"
-                )));
+            let goal = self.read(&part, q.graph)?;
+            if let Serves::Nothing(closest) = &goal.serves {
+                return Ok(not_plannable(nothing_serves(&part, closest.as_ref())));
             }
             let (id, room) = match self.best_target(q.graph, &shown, &goal, &here) {
                 Ok(found) => found,
@@ -323,7 +514,10 @@ impl Reasoner for OfflineReasoner {
 
     fn explore(&self, q: &ExploreQuestion<'_>) -> Result<Answer<Explore>, ReasonError> {
         let parts = decompose(q.task);
-        let goals: Vec<Goal> = parts.iter().map(|p| Goal::read(p, q.graph)).collect();
+        let goals = parts
+            .iter()
+            .map(|p| self.read(p, q.graph))
+            .collect::<Result<Vec<Goal>, _>>()?;
         let shown = shown_targets(q.graph, q.view);
         let expanded: Vec<&Node> = q
             .graph
@@ -334,7 +528,7 @@ impl Reasoner for OfflineReasoner {
                     .is_ok_and(|objs| objs.iter().any(|o| q.view.contains(&o.id)))
             })
             .collect();
-        let serves = |node: &Node| goals.iter().any(|g| g.score(q.graph, node).is_some());
+        let serves = |node: &Node| goals.iter().any(|g| g.serves(q.graph, node));
         for room in &expanded {
             let objects = q.graph.room_objects(&room.id).unwrap_or_default();
             if !objects.iter().any(|o| serves(o)) {
@@ -344,11 +538,10 @@ impl Reasoner for OfflineReasoner {
         let here = q.start_room.unwrap_or_default();
         let explored = |room: &str| q.memory.contains(&expanded_note(room));
         for (part, goal) in parts.iter().zip(&goals) {
-            let served = !goal.is_empty() && self.best_target(q.graph, &shown, goal, here).is_ok();
-            if served || goal.is_empty() {
+            if goal.is_empty() || self.best_target(q.graph, &shown, goal, here).is_ok() {
                 continue;
             }
-            if let Some(room) = self.room_to_expand(q.graph, part, &goal.main, &explored)? {
+            if let Some(room) = self.room_to_expand(q.graph, part, goal, &explored)? {
                 return Ok(Answer::free(Explore::Expand(room)));
             }
         }
@@ -358,6 +551,18 @@ impl Reasoner for OfflineReasoner {
 
 fn not_plannable(why: String) -> Answer<PlanAnswer> {
     Answer::free(PlanAnswer::NotPlannable(why))
+}
+
+/// Why nothing serves goal `part`: what came closest, and that the rule did not accept it.
+fn nothing_serves(part: &str, closest: Option<&Ranked>) -> String {
+    match closest {
+        Some(r) => format!(
+            "nothing in the graph serves {part:?} (closest by meaning: {}, below the \
+             acceptance rule)",
+            r.rule_text().trim_start_matches("meaning: ")
+        ),
+        None => format!("{part:?} names nothing the graph has"),
+    }
 }
 
 /// The rooms and objects a view shows, in text order.
@@ -375,55 +580,4 @@ fn room_of(graph: &SceneGraph, id: &str) -> Option<String> {
         NodeKind::Object => graph.object_room(id).ok().map(|r| r.id.clone()),
         _ => None,
     }
-}
-
-/// How well `node` serves `intent`: [`TAG_MATCH`] for an object of a named category
-/// (when categories are named, only those serve), plus one per named action it affords
-/// (two for the first one said); objects only within the named rooms and floors, when
-/// those are named; a named room 1, only when the goal names no category or action.
-fn score(graph: &SceneGraph, intent: &SearchIntent, node: &Node) -> Score {
-    let wants_object = !intent.tags.is_empty() || !intent.affordances.is_empty();
-    match graph.kind(&node.id)? {
-        NodeKind::Object if wants_object => {
-            let room = graph.object_room(&node.id).ok()?;
-            if !intent.rooms.is_empty() && !intent.rooms.contains(&room.id) {
-                return None;
-            }
-            let floor = graph.room_floor(&room.id).ok()?;
-            if !intent.floors.is_empty() && !intent.floors.contains(&floor.id) {
-                return None;
-            }
-            // The first affordance the goal says is its action ("boil water"): it counts double.
-            let afforded: u16 = intent
-                .affordances
-                .iter()
-                .enumerate()
-                .filter(|(_, a)| node.affordances.contains(a))
-                .map(|(i, _)| if i == 0 { 2 } else { 1 })
-                .sum();
-            // A goal that names categories wants one of them ("find the shelf").
-            match (intent.tags.is_empty(), intent.tags.contains(&node.tag)) {
-                (false, false) => None,
-                (false, true) => Some(TAG_MATCH + afforded),
-                (true, _) => Some(afforded).filter(|&s| s > 0),
-            }
-        }
-        NodeKind::Room if !wants_object && intent.rooms.contains(&node.id) => Some(1),
-        _ => None,
-    }
-}
-
-/// What the intent asks for, in words.
-fn describe(intent: &SearchIntent) -> String {
-    let mut parts = Vec::new();
-    if !intent.tags.is_empty() {
-        parts.push(format!("is a {}", intent.tags.join(" or ")));
-    }
-    if !intent.affordances.is_empty() {
-        parts.push(format!("affords {}", intent.affordances.join(" or ")));
-    }
-    if !intent.rooms.is_empty() {
-        parts.push(format!("is in {}", intent.rooms.join(" or ")));
-    }
-    parts.join(" and ")
 }

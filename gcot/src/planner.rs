@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use serp_embed::TextEmbedder;
-use serp_gcot_api::PlanStep;
+use serp_gcot_api::{PlanStep, Selection};
 use serp_llm::Usage;
 
 use crate::graph::SceneGraph;
@@ -65,6 +65,8 @@ pub struct Planned {
     pub usage: Usage,
     /// Iterations used (1 when the first attempt worked).
     pub iterations: u32,
+    /// The elements the selections kept, with their rules (GCOT only).
+    pub selected: Vec<Selection>,
 }
 
 /// Why a request produced no plan.

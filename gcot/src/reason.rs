@@ -168,6 +168,14 @@ pub trait Reasoner: Send + Sync {
     /// may be empty when none fits).
     fn select(&self, question: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError>;
 
+    /// Which rule made `select` choose element `id` for `subtask`, for the response
+    /// ("named: \"sink\"", "meaning: … cosine 0.55"); `None` when the answerer cannot
+    /// say (a model chose it). No model call.
+    fn selection_rule(&self, subtask: &str, id: &str, graph: &SceneGraph) -> Option<String> {
+        let _ = (subtask, id, graph);
+        None
+    }
+
     /// The nodes of the view that achieve the goal, or why the view cannot.
     fn plan(&self, question: &PlanQuestion<'_>) -> Result<Answer<PlanAnswer>, ReasonError>;
 
@@ -187,6 +195,9 @@ impl<R: Reasoner + ?Sized> Reasoner for std::sync::Arc<R> {
     }
     fn select(&self, question: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError> {
         (**self).select(question)
+    }
+    fn selection_rule(&self, subtask: &str, id: &str, graph: &SceneGraph) -> Option<String> {
+        (**self).selection_rule(subtask, id, graph)
     }
     fn plan(&self, question: &PlanQuestion<'_>) -> Result<Answer<PlanAnswer>, ReasonError> {
         (**self).plan(question)

@@ -73,6 +73,7 @@ impl SayPlan<'_> {
                             rgtr: account.rgtr,
                             usage: account.usage,
                             iterations: replan + 1,
+                            selected: Vec::new(),
                         });
                     }
                     Err(why) => memory.push(format!("verification failed: {why}")),

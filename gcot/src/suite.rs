@@ -2,13 +2,16 @@
 //!
 //! The benchmarks measure success rate and graph-token reduction of GCOT against SayPlan
 //! on the houses under `gcot/suite/` (written by `gcot/suite/make_suite.py`). A suite
-//! directory holds `houses/<house>.json` (the hierarchical JSON of
-//! [`load_json`]) and `tasks/<house>.json`:
+//! directory holds every house twice, in the hierarchical JSON of [`load_json`]:
+//! `labels/<house>.json` as scene-graph builders output it (objects with a label, a
+//! position and a size only; [`Variant::LabelOnly`]) and `houses/<house>.json` annotated
+//! with affordances and descriptions ([`Variant::Annotated`]); and `tasks/<house>.json`:
 //!
 //! ```json
 //! {"house": "villa.json",
 //!  "tasks": [
-//!   {"id": "villa-s01", "kind": "searching", "instruction": "find me a cup",
+//!   {"id": "villa-s01", "kind": "searching", "split": "tuned",
+//!    "instruction": "find me a cup",
 //!    "start_room": "kitchen_1",
 //!    "accepted": [["cup_kitchen_1_1", "cup_living_1_3"]],
 //!    "semantic_failure": {"missing": "cup_kitchen_1_1"},
@@ -19,8 +22,10 @@
 //! goal of the instruction, in order; a plan succeeds when it visits a node of group 1,
 //! then later one of group 2, and so on ([`Task::accepts`]). The optional failures say
 //! how the real world differs from the graph the planner is given ([`Task::truth`]): an
-//! object of the first goal that is gone, passages that are shut. Unknown fields are
-//! errors, and every id is checked against the house graph.
+//! object of the first goal that is gone, passages that are shut. An `unservable` task
+//! has no accepted group: nothing in the house serves it, and only a refusal is right.
+//! `split` says whether the reasoner's rules were tuned on the task ([`Split`]). Unknown
+//! fields are errors, and every id is checked against the house graph.
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -40,6 +45,77 @@ pub enum TaskKind {
     Searching,
     /// Reach two or more goals in order: one accepted group per goal.
     Planning,
+    /// Something nothing in the house serves: no accepted group, the answer is a refusal.
+    Unservable,
+}
+
+impl TaskKind {
+    /// Every kind, in table order.
+    pub const ALL: [TaskKind; 3] = [Self::Searching, Self::Planning, Self::Unservable];
+
+    /// Its name in tables and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Searching => "searching",
+            Self::Planning => "planning",
+            Self::Unservable => "unservable",
+        }
+    }
+}
+
+/// Whether the reasoner's rules were tuned on a task, or it is held out to measure them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Split {
+    /// Rules and constants may have been chosen looking at these tasks.
+    Tuned,
+    /// No rule was tuned on these: their houses or their phrasings were never looked at.
+    HeldOut,
+}
+
+impl Split {
+    /// Both splits, in table order.
+    pub const ALL: [Split; 2] = [Self::Tuned, Self::HeldOut];
+
+    /// Its name in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Tuned => "tuned",
+            Self::HeldOut => "held-out",
+        }
+    }
+}
+
+/// Which form of the suite's houses a planner is given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// Objects carry their label, position and size only, as real builders output them
+    /// (`labels/`).
+    LabelOnly,
+    /// Objects also carry affordances and descriptions (`houses/`).
+    Annotated,
+}
+
+impl Variant {
+    /// Both variants, the headline first.
+    pub const ALL: [Variant; 2] = [Self::LabelOnly, Self::Annotated];
+
+    /// The suite sub-directory holding this variant's house graphs.
+    pub fn directory(self) -> &'static str {
+        match self {
+            Self::LabelOnly => "labels",
+            Self::Annotated => "houses",
+        }
+    }
+
+    /// Its name in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::LabelOnly => "label-only",
+            Self::Annotated => "annotated",
+        }
+    }
 }
 
 /// An object the graph records but that is gone in the real world.
@@ -65,8 +141,10 @@ pub struct PhysicalFailure {
 pub struct Task {
     /// Identifier, unique in its file (e.g. `"villa-s01"`).
     pub id: String,
-    /// Searching (one goal) or planning (several).
+    /// Searching (one goal), planning (several) or unservable (none).
     pub kind: TaskKind,
+    /// Tuned or held out.
+    pub split: Split,
     /// What the user says, in natural language.
     pub instruction: String,
     /// Id of the room the robot starts in.
@@ -86,8 +164,10 @@ pub struct Task {
 pub struct HouseTasks {
     /// The house as the planner is given it.
     pub graph: SceneGraph,
-    /// The house graph's file (`<suite>/houses/<house>`).
+    /// The house graph's file (`<suite>/<variant directory>/<house>`).
     pub graph_file: PathBuf,
+    /// Which form of the house this is.
+    pub variant: Variant,
     /// The tasks, in file order.
     pub tasks: Vec<Task>,
 }
@@ -118,11 +198,15 @@ impl Task {
     }
 
     /// Whether visiting the node ids `visited`, in this order, achieves the task: some
-    /// node of group 1 is visited, then later some node of group 2, and so on.
+    /// node of group 1 is visited, then later some node of group 2, and so on. No visits
+    /// achieve an unservable task (only a refusal does).
     ///
     /// Matching each group at its earliest possible visit is enough: a later match of a
     /// group only leaves fewer visits for the groups after it.
     pub fn accepts(&self, visited: &[&str]) -> bool {
+        if self.kind == TaskKind::Unservable {
+            return false;
+        }
         let mut groups = self.accepted.iter().peekable();
         for id in visited {
             match groups.peek() {
@@ -137,13 +221,14 @@ impl Task {
     }
 }
 
-/// Reads the task file `path` and its house, `<dir of path>/../houses/<house>`, and checks
-/// every task against the house graph.
+/// Reads the task file `path` and its house in `variant`'s form,
+/// `<dir of path>/../<variant directory>/<house>`, and checks every task against the house
+/// graph.
 ///
 /// Errors name the file and the JSON path of the offending field, e.g.
 /// `tasks/villa.json: tasks[3].accepted[1][0]: unknown node "cup_9"`; an error in the house
 /// graph names the house file.
-pub fn load_tasks(path: &Path) -> Result<HouseTasks, GraphFileError> {
+pub fn load_tasks(path: &Path, variant: Variant) -> Result<HouseTasks, GraphFileError> {
     let file: TaskFile = parse(path, &read_text(path)?)?;
     let rule_break = |field: &str, message: String| {
         GraphFileError::new(path, field, FileErrorKind::Invalid(message))
@@ -151,11 +236,14 @@ pub fn load_tasks(path: &Path) -> Result<HouseTasks, GraphFileError> {
     if Path::new(&file.house).file_name() != Some(file.house.as_ref()) {
         return Err(rule_break(
             "house",
-            format!("{:?} is not a file name in houses/", file.house),
+            format!("{:?} is not a file name of a house", file.house),
         ));
     }
     let tasks_dir = path.parent().unwrap_or(Path::new(""));
-    let graph_file = tasks_dir.join("..").join("houses").join(&file.house);
+    let graph_file = tasks_dir
+        .join("..")
+        .join(variant.directory())
+        .join(&file.house);
     let graph = load_json(&graph_file)?;
     let mut ids = HashSet::new();
     for (i, task) in file.tasks.iter().enumerate() {
@@ -170,12 +258,14 @@ pub fn load_tasks(path: &Path) -> Result<HouseTasks, GraphFileError> {
     Ok(HouseTasks {
         graph,
         graph_file,
+        variant,
         tasks: file.tasks,
     })
 }
 
-/// Every task file `dir/tasks/*.json` loaded with [`load_tasks`], sorted by file name.
-pub fn load_suite(dir: &Path) -> Result<Vec<HouseTasks>, GraphFileError> {
+/// Every task file `dir/tasks/*.json` loaded with [`load_tasks`] in `variant`'s form,
+/// sorted by file name.
+pub fn load_suite(dir: &Path, variant: Variant) -> Result<Vec<HouseTasks>, GraphFileError> {
     let tasks_dir = dir.join("tasks");
     let io = |e| GraphFileError::new(&tasks_dir, "", FileErrorKind::Io(e));
     let mut files = Vec::new();
@@ -186,7 +276,7 @@ pub fn load_suite(dir: &Path) -> Result<Vec<HouseTasks>, GraphFileError> {
         }
     }
     files.sort();
-    files.iter().map(|f| load_tasks(f)).collect()
+    files.iter().map(|f| load_tasks(f, variant)).collect()
 }
 
 /// A rule a task breaks: the field path inside the task and what is wrong.
@@ -211,6 +301,10 @@ fn invalid(field: &str, message: &str) -> Result<(), TaskError> {
 /// object of the graph.
 fn check_goals(task: &Task, graph: &SceneGraph) -> Result<(), TaskError> {
     match (task.kind, task.accepted.len()) {
+        (TaskKind::Unservable, 0) => {}
+        (TaskKind::Unservable, _) => {
+            return invalid("accepted", "an unservable task has no accepted group");
+        }
         (_, 0) => {
             return invalid(
                 "accepted",

@@ -25,8 +25,10 @@ kind or floor when the instruction names one.
 
 import argparse
 import heapq
+import json
 import math
 import random
+import re
 import sys
 from collections import deque
 from pathlib import Path
@@ -55,7 +57,7 @@ CATALOGUE = {
         ("counter", (1.8, 0.6, 0.9), ["place"], 1, None, "worktop along the wall"),
         ("sink", (0.6, 0.5, 0.2), ["wash", "fill"], 1, "counter", "steel sink"),
         ("fridge", (0.7, 0.7, 1.8), ["store", "cool"], 1, None, "fridge-freezer"),
-        ("stove", (0.6, 0.6, 0.9), ["cook", "heat"], 1, None, ""),
+        ("stove", (0.6, 0.6, 0.9), ["cook", "heat", "boil"], 1, None, ""),
         ("microwave", (0.5, 0.4, 0.3), ["heat"], 1, "counter", ""),
         ("kettle", (0.2, 0.2, 0.25), ["boil"], 1, "counter", ""),
         ("toaster", (0.3, 0.2, 0.2), ["toast"], (0, 1), "counter", ""),
@@ -176,7 +178,7 @@ CATALOGUE = {
     ],
     "playroom": [
         ("toy box", (0.8, 0.5, 0.5), ["store"], 1, None, ""),
-        ("basketball", (0.24, 0.24, 0.24), ["play", "pick"], (0, 1), "toy box", ""),
+        ("basketball", (0.24, 0.24, 0.24), ["play", "sport", "pick"], (0, 1), "toy box", ""),
         ("teddy bear", (0.3, 0.2, 0.35), ["play", "pick"], (1, 2), "toy box", ""),
         ("game console", (0.3, 0.25, 0.06), ["play"], (0, 1), "tv stand", ""),
         ("tv stand", (1.2, 0.4, 0.5), ["store"], 1, None, ""),
@@ -192,7 +194,7 @@ CATALOGUE = {
         ("weight bench", (0.5, 1.3, 0.5), ["exercise", "sit"], 1, None, ""),
         ("dumbbell", (0.35, 0.12, 0.12), ["pick"], (2, 4), None, ""),
         ("yoga mat", (0.6, 1.8, 0.01), ["exercise"], (0, 1), None, ""),
-        ("water dispenser", (0.35, 0.35, 1.2), ["fill"], (0, 1), None, ""),
+        ("water dispenser", (0.35, 0.35, 1.2), ["fill", "drink"], (0, 1), None, ""),
         ("towel", (0.5, 0.05, 0.7), ["dry", "pick"], (0, 1), "weight bench", "gym towel"),
         ("mirror", (1.5, 0.05, 1.8), ["look"], 1, None, ""),
     ],
@@ -222,29 +224,145 @@ CATALOGUE = {
     ],
 }
 
-# Needs a goal can be given by: affordance -> (imperative, reason). The accepted group of
-# a need is every object affording it; the catalogue gives each of these affordances only
-# to objects a reader would accept for the need.
+# What a person may ask for without naming any object: need -> (the catalogue tags a reader
+# accepts as serving it, phrasings). Phrasings are written as people say them, not from the
+# labels; each list is split: the first four are the tuned phrasings, the rest held out
+# (no rule of the reasoner was tuned on them). The accepted group of a need is every object
+# whose catalogue tag serves it.
 NEEDS = {
-    "wash": ("wash your hands", "since they are dirty"),
-    "sleep": ("get some sleep in a bed", "because you lack sleep"),
-    "drink": ("get something to drink from", "because I'm thirsty"),
-    "cool": ("put the ice cream somewhere cold", "before it melts"),
-    "cook": ("cook the pasta", "because dinner is late"),
-    "heat": ("warm up the leftovers", "since lunch has gone cold"),
-    "boil": ("boil water for tea", "because guests are coming"),
-    "watch": ("put on the football match", "since the game starts soon"),
-    "flush": ("use the toilet", "because you need to go"),
-    "bathe": ("take a bath or a shower", "since you are sweaty"),
-    "dry": ("dry your hands on a towel", "because they are wet"),
-    "water": ("water a plant", "since the soil is dry"),
-    "read": ("read a book", "because you are bored"),
-    "work": ("sit down to work at a desk or computer", "since the report is due"),
-    "sit": ("find somewhere to sit", "because your legs are tired"),
-    "eat": ("have a meal at a table", "because you are hungry"),
-    "launder": ("do the laundry", "since the clothes are dirty"),
-    "exercise": ("work out", "because you want to keep fit"),
+    "wash": (["sink"], [
+        "wash your hands since they are dirty", "rinse the paint off your fingers",
+        "clean up your grubby hands before dinner", "scrub the mud off your hands",
+        "get the soap suds off your palms", "my hands are sticky, rinse them"]),
+    "sleep": (["bed"], [
+        "get some sleep because you lack sleep", "take a nap", "lie down for the night",
+        "I am exhausted and want to doze off",
+        "time to turn in for the night", "I can barely keep my eyes open"]),
+    "drink": (["cup", "glass", "water dispenser"], [
+        "get something to drink from because I'm thirsty", "I am thirsty",
+        "pour yourself some juice", "I need something for my lemonade",
+        "my throat is parched", "fetch a vessel for the orange juice"]),
+    "cool": (["fridge", "freezer"], [
+        "put the ice cream somewhere cold before it melts", "keep the milk chilled",
+        "store the leftovers where they stay cold", "chill the drinks for the party",
+        "the butter is melting, keep it cold", "freeze these peas"]),
+    "cook": (["stove"], [
+        "cook the pasta because dinner is late", "fry some eggs", "simmer the soup",
+        "make a stir-fry", "sear the steak", "prepare a hot meal in a pan"]),
+    "heat": (["stove", "microwave"], [
+        "warm up the leftovers since lunch has gone cold", "reheat the soup",
+        "heat up yesterday's curry", "defrost the bread",
+        "my porridge went cold, warm it up", "zap the popcorn"]),
+    "boil": (["kettle", "stove"], [
+        "boil water for tea because guests are coming", "make a pot of tea",
+        "heat water for the instant noodles", "brew some green tea",
+        "get boiling water for a hot-water bottle", "I fancy some herbal tea"]),
+    "watch": (["television", "projector screen"], [
+        "put on the football match since the game starts soon", "watch the evening news",
+        "catch the latest episode of my series", "see a film",
+        "I want to binge a show", "watch cartoons with the kids"]),
+    "flush": (["toilet"], [
+        "use the toilet because you need to go", "I need to pee", "go to the loo",
+        "relieve yourself", "nature calls", "I need to go number two"]),
+    "bathe": (["bathtub", "shower"], [
+        "take a bath or a shower since you are sweaty", "rinse off the sweat after the run",
+        "wash your hair", "get clean after gardening",
+        "have a hot soak", "I smell, I need to get clean"]),
+    "dry": (["towel"], [
+        "dry your hands on a towel because they are wet", "dry off after the swim",
+        "I'm dripping wet", "wipe your wet face",
+        "my hair is soaking, dry it", "pat yourself dry"]),
+    "water": (["potted plant"], [
+        "water a plant since the soil is dry", "the leaves are wilting",
+        "give the greenery a drink", "the herbs look thirsty",
+        "the ferns need watering", "tend to the flowers"]),
+    "read": (["book"], [
+        "read a book because you are bored", "find a novel to read",
+        "I want something to read", "look up a recipe in a cookbook",
+        "catch up on a good story", "find some bedtime reading for the kids"]),
+    "work": (["desk", "computer"], [
+        "sit down to work at a desk or computer since the report is due",
+        "answer my emails", "write the quarterly report", "join the video call for work",
+        "I need to type up my essay", "do my homework"]),
+    "sit": (["chair", "office chair", "sofa", "armchair", "bench", "weight bench"], [
+        "find somewhere to sit because your legs are tired", "take a seat",
+        "rest my feet for a minute", "I want to sit down",
+        "my knees hurt, get off your feet", "have a seat"]),
+    "eat": (["table", "dining table", "coffee table"], [
+        "have a meal at a table because you are hungry", "eat your breakfast",
+        "I'm starving", "where can I have lunch",
+        "set out dinner somewhere", "have a snack"]),
+    "launder": (["washing machine"], [
+        "do the laundry since the clothes are dirty", "wash the dirty clothes",
+        "clean my stained shirt", "the sheets need washing",
+        "run a load of whites", "get the grass stains out of my jeans"]),
+    "exercise": (["treadmill", "exercise bike", "weight bench", "yoga mat", "dumbbell"], [
+        "work out because you want to keep fit", "go for a run indoors", "do some cardio",
+        "train for the marathon", "burn some calories", "stretch and do some yoga"]),
+    "sport": (["basketball"], [
+        "I want to play some sports", "shoot some hoops", "play a ball game",
+        "practice dribbling", "play a pickup game with friends", "throw a ball around"]),
+    "music": (["speaker", "piano"], [
+        "listen to music", "play some tunes", "listen to my favourite songs",
+        "practise my scales", "I want to hear some jazz", "put on a playlist"]),
+    "print": (["printer"], [
+        "print the boarding pass", "I need a paper copy of this document",
+        "print out the tickets", "make a hard copy of my notes",
+        "get a hard copy of the contract", "run off a copy of the invoice"]),
+    "hang": (["coat rack", "wardrobe"], [
+        "hang up my coat", "put my jacket away", "find a place for my raincoat",
+        "store my winter coat", "hang the scarf somewhere", "put away my blazer"]),
+    "dispose": (["trash can"], [
+        "throw away the rubbish", "get rid of this empty wrapper", "toss the banana peel",
+        "dump the food scraps", "chuck out the old receipts", "dispose of the broken mug"]),
+    "iron": (["ironing board"], [
+        "iron my shirt", "get the creases out of my trousers", "smooth the wrinkled dress",
+        "press the tablecloth", "press my suit", "flatten the crumpled collar"]),
+    "teeth": (["toothbrush"], [
+        "brush your teeth", "clean your teeth before bed", "scrub my molars",
+        "get the spinach out of my teeth", "freshen my breath", "do my dental hygiene"]),
 }
+
+# Requests nothing in any house serves: the right answer is "not plannable". The first
+# four are tuned phrasings, the rest held out.
+UNSERVABLE = [
+    "swim a few laps in the pool", "feed the goldfish", "saddle the horse",
+    "play a round of golf", "relax in the sauna", "go skiing on the slopes",
+    "milk the goats", "park the boat in the marina",
+]
+UNSERVABLE_TASKS = 4  # per house
+TUNED_PHRASINGS = 4  # of each list above
+
+# Houses held out whole: no rule was tuned on them, and their labels are written the way
+# scene-graph builders write them (snake_case, other household names) while their tasks
+# still use everyday words.
+HELD_OUT_HOUSES = {"loft", "townhouse"}
+# How a builder might label a catalogue tag (held-out houses); tags not listed are only
+# snake_cased.
+DIALECT = {
+    "fridge": "refrigerator", "sofa": "couch", "television": "tv", "trash can": "garbage_bin",
+    "cabinet": "cupboard", "bookshelf": "bookcase", "nightstand": "bedside_table",
+    "dresser": "chest_of_drawers", "wardrobe": "closet", "sink": "washbasin", "cup": "mug",
+    "potted plant": "houseplant", "side table": "end_table", "microwave": "microwave_oven",
+    "stove": "cooker", "remote control": "remote", "laundry basket": "hamper",
+    "coffee machine": "espresso_machine", "towel rail": "towel_bar", "painting": "picture",
+    "office chair": "desk_chair", "tv stand": "tv_cabinet", "counter": "kitchen_counter",
+    "bathtub": "bath_tub", "exercise bike": "stationary_bike", "speaker": "loudspeaker",
+}
+ROOM_DIALECT = {
+    "living room": "living_room", "hallway": "corridor", "entrance hall": "foyer",
+    "laundry room": "utility_room", "home cinema": "media_room", "study": "office",
+    "dining room": "dining_room",
+}
+
+
+def label(house_name, tag, rooms=False):
+    """The label `tag` gets in house `house_name`'s graph."""
+    if house_name not in HELD_OUT_HOUSES:
+        return tag
+    table = ROOM_DIALECT if rooms else DIALECT
+    return table.get(tag, tag.replace(" ", "_"))
+
 
 def article(word):
     return "an" if word[0] in "aeiou" else "a"
@@ -365,7 +483,9 @@ def build(name, seed, floors, stairs, links=()):
         for rid, kind, box, _ in rs:
             objs = furnish(rng, rid, kind, box)
             objects.update({o[0]: (o[1], o[4], rid) for o in objs})
-            nodes.append(room(rid, ROOM_TAGS[kind], box, z0=level * LEVEL, objects=objs,
+            labelled = [(o[0], label(name, o[1])) + o[2:] for o in objs]
+            nodes.append(room(rid, label(name, ROOM_TAGS[kind], rooms=True), box,
+                              z0=level * LEVEL, objects=labelled,
                               description=descriptions.get(rid, "")))
         doc_floors.append(floor(fid, [r[2] for r in rs], nodes, z0=level * LEVEL))
     pairs = [p for *_, doors in floors for p in doors] + list(stairs) + list(links)
@@ -569,10 +689,15 @@ HOUSES = {
 # --- tasks ----------------------------------------------------------------------------
 
 class Goal:
-    """One goal of an instruction: its phrasings and accepted node ids (sorted)."""
+    """One goal of an instruction: its phrasings (tuned, and held out) and accepted node
+    ids (sorted). Goals that name their target use the same phrasings in both splits."""
 
-    def __init__(self, key, say, group, reason=""):
-        self.key, self.say, self.group, self.reason = key, say, sorted(group), reason
+    def __init__(self, key, say, group, held=None):
+        self.key, self.say, self.group = key, say, sorted(group)
+        self.held = held if held is not None else say
+
+    def phrasings(self, held):
+        return self.held if held else self.say
 
 
 def goals(house):
@@ -582,9 +707,10 @@ def goals(house):
     # coffee table and the dining table, "chair" the office chair
     by_tag = {t: [o for o, (tag, _, _) in house.objects.items()
                   if tag == t or tag.endswith(" " + t)] for t in tags}
-    for oid, (tag, affordances, rid) in house.objects.items():
-        for a in affordances:
-            by_need.setdefault(a, []).append(oid)
+    for oid, (tag, _, _) in house.objects.items():
+        for need, (serves, _) in NEEDS.items():
+            if tag in serves:
+                by_need.setdefault(need, []).append(oid)
     room_kinds = {}
     for rid, (_, kind, _, _) in house.rooms.items():
         room_kinds.setdefault(ROOM_TAGS[kind], []).append(rid)
@@ -615,30 +741,25 @@ def goals(house):
                 det = "the" if len(sub) == 1 else article(rtag)
                 out.append(Goal(("room-on", rtag, level),
                                 [f"go to {det} {rtag} {house.floor_phrase(level)}"], sub))
-    for need, (say, reason) in sorted(NEEDS.items()):
+    for need, (_, say) in sorted(NEEDS.items()):
         if need in by_need:
-            out.append(Goal(("need", need), [say], by_need[need], reason))
+            out.append(Goal(("need", need), say[:TUNED_PHRASINGS], by_need[need],
+                            held=say[TUNED_PHRASINGS:]))
     return out
 
 
-def searching_text(rng, goal):
+def searching_text(rng, goal, held):
     """A one-goal request: the goal's phrasing, or for an object its whereabouts."""
+    say = rng.choice(goal.phrasings(held))
     if goal.key[0] == "need":
-        return rng.choice([f"{goal.reason[0].upper()}{goal.reason[1:]}, {goal.say[0]}",
-                           f"{goal.say[0]} {goal.reason}"])
-    say = rng.choice(goal.say)
+        return say[0].upper() + say[1:]
     if goal.key[0] in ("tag", "tag-in") and rng.random() < 0.3:
         return "where is " + goal.say[0].split(" ", 1)[1] + "?"
     return rng.choice([say, f"please {say}", f"could you {say}?"])
 
 
-def planning_text(rng, gs):
-    parts = []
-    for g in gs:
-        say = rng.choice(g.say)
-        if g.reason and rng.random() < 0.6:
-            say = f"{say} {g.reason}"
-        parts.append(say)
+def planning_text(rng, gs, held):
+    parts = [rng.choice(g.phrasings(held)) for g in gs]
     if len(parts) == 2:
         forms = ["{0}, then {1}", "{0} and after that {1}", "first {0}, then {1}",
                  "{0}; when you are done, {1}"]
@@ -652,36 +773,85 @@ def planning_text(rng, gs):
     return text[0].upper() + text[1:]
 
 
+def held_out(house, number):
+    """Whether task `number` (1-based, per kind) of `house` is in the held-out split: every
+    task of a held-out house, and every third task of the others."""
+    return house.name in HELD_OUT_HOUSES or number % 3 == 0
+
+
 def tasks(house, seed):
     rng = random.Random(seed)
     pool = goals(house)
     rooms = sorted(house.rooms)
-    # searching: favour ambiguity (several targets) but keep some single ones
-    search = [g for g in pool if len(g.group) >= 2] * 3 + [g for g in pool if len(g.group) == 1]
+    needs = [g for g in pool if g.key[0] == "need"]
+    # searching: needs said in everyday words, and named targets favouring ambiguity
+    # (several targets) but keeping some single ones
+    search = (needs * 4 + [g for g in pool if len(g.group) >= 2] * 3
+              + [g for g in pool if len(g.group) == 1])
     out, seen = [], set()
     while len(out) < SEARCHING:
         g = rng.choice(search)
         if g.key in seen:
             continue
         seen.add(g.key)
-        out.append(("searching", searching_text(rng, g), [g]))
+        held = held_out(house, len(out) + 1)
+        out.append(("searching", searching_text(rng, g, held), [g], held))
     # planning: needs are what people mostly ask for in sequence
-    planning_pool = [g for g in pool if g.key[0] == "need"] * 3 + pool
+    planning_pool = needs * 8 + pool
     while len(out) < SEARCHING + PLANNING:
         n = rng.choice([2, 2, 3, 3, 4])
         gs = [rng.choice(planning_pool) for _ in range(n)]
         if len({tuple(g.group) for g in gs}) < n:
             continue
-        out.append(("planning", planning_text(rng, gs), gs))
+        held = held_out(house, len(out) + 1 - SEARCHING)
+        out.append(("planning", planning_text(rng, gs, held), gs, held))
     result, counts = [], {"semantic": 0, "physical": 0, "both": 0}
-    for i, (kind, text, gs) in enumerate(out):
+    for i, (kind, text, gs, held) in enumerate(out):
         number = i + 1 if kind == "searching" else i + 1 - SEARCHING
         task = {"id": f"{house.name}-{kind[0]}{number:02d}", "kind": kind,
+                "split": "held_out" if held else "tuned",
                 "instruction": text, "start_room": rng.choice(rooms),
                 "accepted": [g.group for g in gs]}
         inject(house, task, i, counts)
         result.append(task)
+    for number in range(1, UNSERVABLE_TASKS + 1):
+        held = held_out(house, number)
+        phrasings = UNSERVABLE[TUNED_PHRASINGS:] if held else UNSERVABLE[:TUNED_PHRASINGS]
+        text = rng.choice(phrasings)
+        result.append({"id": f"{house.name}-u{number:02d}", "kind": "unservable",
+                       "split": "held_out" if held else "tuned",
+                       "instruction": text[0].upper() + text[1:],
+                       "start_room": rng.choice(rooms), "accepted": []})
     return result
+
+
+def shares_no_label_word(house, task):
+    """Whether the instruction says no word of any accepted object's or room's label."""
+    words = set(re.findall(r"[a-z0-9]+", task["instruction"].lower()))
+    for group in task["accepted"]:
+        for node in group:
+            if node in house.objects:
+                tag = label(house.name, house.objects[node][0])
+            else:
+                tag = label(house.name, ROOM_TAGS[house.rooms[node][1]], rooms=True)
+            for w in re.findall(r"[a-z0-9]+", tag.lower()):
+                if w in words or w + "s" in words:
+                    return False
+    return True
+
+
+def label_only(doc):
+    """A copy of house document `doc` as a builder outputs it: no affordances, no
+    descriptions (objects carry their label, position and size)."""
+    doc = json.loads(json.dumps(doc))
+    for fl in doc["root"]["floors"]:
+        for r in fl["rooms"]:
+            r.pop("description", None)
+            r.pop("affordances", None)
+            for o in r["objects"]:
+                o.pop("description", None)
+                o.pop("affordances", None)
+    return doc
 
 
 def nearest(house, start, group):
@@ -736,16 +906,29 @@ def main():
     parser.add_argument("--out", type=Path, default=HERE,
                         help="directory to write houses/ and tasks/ under")
     out = parser.parse_args().out
-    (out / "houses").mkdir(parents=True, exist_ok=True)
-    (out / "tasks").mkdir(parents=True, exist_ok=True)
+    for sub in ("houses", "labels", "tasks"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
     print("| house | floors | rooms | objects | passages |")
     print("|---|---|---|---|---|")
+    counts = {}
     for seed, (name, make) in enumerate(sorted(HOUSES.items())):
         doc, house = make()
         write(out / "houses" / f"{name}.json", doc, indent=1)
+        write(out / "labels" / f"{name}.json", label_only(doc), indent=1)
+        house_tasks = tasks(house, 1000 + seed)
         write(out / "tasks" / f"{name}.json",
-              {"house": f"{name}.json", "tasks": tasks(house, 1000 + seed)}, indent=1)
+              {"house": f"{name}.json", "tasks": house_tasks}, indent=1)
         print(summary(name, house))
+        for t in house_tasks:
+            key = (t["split"], t["kind"])
+            n, free = counts.get(key, (0, 0))
+            counts[key] = (n + 1, free + (t["kind"] != "unservable"
+                                          and shares_no_label_word(house, t)))
+    print()
+    print("| split | kind | tasks | sharing no word with an accepted label |")
+    print("|---|---|---|---|")
+    for (split, kind), (n, free) in sorted(counts.items()):
+        print(f"| {split} | {kind} | {n} | {free} |")
 
 
 if __name__ == "__main__":

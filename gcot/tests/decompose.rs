@@ -1,26 +1,26 @@
-//! Search intents of sub-tasks on the home fixture.
+//! What sub-tasks name on the home fixture.
 
 mod common;
 
-use serp_gcot::{NodeKind, SearchIntent, decompose, load_json, search_intent};
+use serp_gcot::{SearchIntent, decompose, load_json, search_intent};
 
-fn intent(tags: &[&str], rooms: &[&str], affordances: &[&str]) -> SearchIntent {
+fn intent(tags: &[&str], rooms: &[&str], content: &[&str]) -> SearchIntent {
     let owned = |v: &[&str]| v.iter().map(|s| s.to_string()).collect();
     SearchIntent {
         tags: owned(tags),
         rooms: owned(rooms),
-        affordances: owned(affordances),
         floors: Vec::new(),
+        content: owned(content),
     }
 }
 
 #[test]
-fn intents_use_the_graphs_tags_rooms_and_affordances() {
+fn intents_name_the_graphs_tags_and_rooms_and_keep_what_else_is_said() {
     let g = load_json(&common::fixture("home.json")).unwrap();
-    let cases: [(&str, SearchIntent); 7] = [
+    let cases: [(&str, SearchIntent); 6] = [
         (
             "wash the dishes in the kitchen sink",
-            intent(&["sink"], &["kitchen"], &["wash"]),
+            intent(&["sink"], &["kitchen"], &["wash", "dishes"]),
         ),
         (
             "go to the bedroom",
@@ -28,18 +28,17 @@ fn intents_use_the_graphs_tags_rooms_and_affordances() {
         ),
         (
             "turn on the lamp in bedroom_1",
-            intent(&["lamp"], &["bedroom_1"], &[]),
+            intent(&["lamp"], &["bedroom_1"], &["turn"]),
         ),
         (
             "rest because I lack sleep",
-            intent(&[], &[], &["lie", "sleep"]),
+            intent(&[], &[], &["rest", "because", "lack", "sleep"]),
         ),
-        ("play some sports", intent(&[], &[], &["play"])),
         (
             "bring the remote control and the towels to the living room",
-            intent(&["remote control", "towel"], &["living_room"], &[]),
+            intent(&["remote control", "towel"], &["living_room"], &["bring"]),
         ),
-        ("sing a song", SearchIntent::default()),
+        ("please go there", SearchIntent::default()),
     ];
     for (subtask, expected) in cases {
         assert_eq!(search_intent(subtask, &g), expected, "for {subtask:?}");
@@ -47,29 +46,24 @@ fn intents_use_the_graphs_tags_rooms_and_affordances() {
 }
 
 #[test]
-fn intents_choose_the_kinds_to_retrieve() {
+fn only_a_room_said_is_a_room_goal() {
     let g = load_json(&common::fixture("home.json")).unwrap();
-    let kinds = |s: &str| search_intent(s, &g).kinds();
-    assert_eq!(kinds("go to the study"), [NodeKind::Room]);
-    assert_eq!(kinds("boil water"), [NodeKind::Object]);
-    assert_eq!(
-        kinds("use the sink in the bathroom"),
-        [NodeKind::Room, NodeKind::Object]
-    );
-    assert_eq!(kinds("sing a song"), [NodeKind::Room, NodeKind::Object]);
-    assert!(search_intent("sing a song", &g).is_empty());
+    assert!(search_intent("could you go to the study?", &g).is_room_goal());
+    assert!(!search_intent("read in the study", &g).is_room_goal());
+    assert!(!search_intent("use the sink in the bathroom", &g).is_room_goal());
+    assert!(search_intent("— then", &g).is_empty());
 }
 
 #[test]
 fn every_sub_task_of_an_instruction_gets_an_intent() {
     let g = load_json(&common::fixture("home.json")).unwrap();
-    let subtasks = decompose("wash hands since hands are dirty and then rest because I lack sleep");
+    let subtasks = decompose("wash hands since hands are dirty and then go to the kitchen");
     let intents: Vec<SearchIntent> = subtasks.iter().map(|s| search_intent(s, &g)).collect();
     assert_eq!(
         intents,
         [
-            intent(&[], &[], &["wash"]),
-            intent(&[], &[], &["lie", "sleep"])
+            intent(&[], &[], &["wash", "hands", "since", "hands", "dirty"]),
+            intent(&[], &["kitchen"], &[])
         ]
     );
 }

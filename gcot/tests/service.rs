@@ -143,6 +143,7 @@ fn answer(request: &PlanRequest) -> PlanResponse {
             completion_tokens: 0,
         },
         iterations: 1,
+        selected: Vec::new(),
         latency_ms: 3.5,
     }
 }

@@ -10,7 +10,8 @@ use std::process::Command;
 use common::Edit;
 use serde_json::{Value, json};
 use serp_gcot::{
-    EdgeState, HouseTasks, NodeKind, SceneGraph, Task, TaskKind, load_suite, load_tasks,
+    EdgeState, HouseTasks, NodeKind, SceneGraph, Split, Task, TaskKind, Variant, load_suite,
+    load_tasks,
 };
 
 /// Robot width the reachability checks use, metres.
@@ -21,7 +22,7 @@ fn suite_dir() -> PathBuf {
 }
 
 fn suite() -> Vec<HouseTasks> {
-    load_suite(&suite_dir()).unwrap()
+    load_suite(&suite_dir(), Variant::Annotated).unwrap()
 }
 
 /// The room a goal node is or is in.
@@ -47,6 +48,7 @@ fn the_committed_suite_has_the_promised_houses_and_tasks() {
         let count = |kind| h.tasks.iter().filter(|t| t.kind == kind).count();
         assert_eq!(count(TaskKind::Searching), 15, "{name}");
         assert_eq!(count(TaskKind::Planning), 15, "{name}");
+        assert_eq!(count(TaskKind::Unservable), 4, "{name}");
         // ambiguity: some tag has objects in two rooms or more
         let mut rooms_of_tag: BTreeMap<&str, BTreeSet<&str>> = BTreeMap::new();
         for o in h.graph.objects() {
@@ -127,6 +129,7 @@ fn task(accepted: &[&[&str]]) -> Task {
     Task {
         id: "t".into(),
         kind: TaskKind::Planning,
+        split: Split::Tuned,
         instruction: "wash your hands, then rest".into(),
         start_room: "hall".into(),
         accepted: accepted
@@ -190,7 +193,9 @@ fn write_suite(dir: &Path, edit: impl FnOnce(&mut Value)) -> PathBuf {
 
 /// The error loading the apartment's tasks changed by `edit`.
 fn error_after(dir: &Path, edit: impl FnOnce(&mut Value)) -> String {
-    load_tasks(&write_suite(dir, edit)).unwrap_err().to_string()
+    load_tasks(&write_suite(dir, edit), Variant::Annotated)
+        .unwrap_err()
+        .to_string()
 }
 
 /// Index in the apartment's tasks of the first task matching `pred`.
@@ -302,15 +307,15 @@ fn malformed_task_files_give_errors_naming_the_file_and_field() {
 fn a_task_file_finds_its_house_in_the_sibling_houses_directory() {
     let dir = tempfile::tempdir().unwrap();
     let file = write_suite(dir.path(), |d| d["tasks"][0]["id"] = json!("renamed"));
-    let h = load_tasks(&file).unwrap();
+    let h = load_tasks(&file, Variant::Annotated).unwrap();
     assert_eq!(
         h.graph_file,
         dir.path().join("tasks/../houses/apartment.json")
     );
     assert_eq!(h.graph.scene(), "apartment");
     assert_eq!(h.tasks[0].id, "renamed");
-    assert_eq!(h.tasks.len(), 30);
-    let suite = load_suite(dir.path()).unwrap();
+    assert_eq!(h.tasks.len(), 34);
+    let suite = load_suite(dir.path(), Variant::Annotated).unwrap();
     assert_eq!(suite.len(), 1);
     assert_eq!(suite[0].tasks, h.tasks);
 }
@@ -329,7 +334,7 @@ fn regenerating_the_suite_reproduces_the_committed_files() {
         "{}",
         String::from_utf8_lossy(&status.stderr)
     );
-    for sub in ["houses", "tasks"] {
+    for sub in ["houses", "labels", "tasks"] {
         let names = |dir: &Path| -> BTreeSet<String> {
             std::fs::read_dir(dir.join(sub))
                 .unwrap()
@@ -344,4 +349,71 @@ fn regenerating_the_suite_reproduces_the_committed_files() {
             assert!(a == b, "{sub}/{name} differs from a fresh run");
         }
     }
+}
+
+#[test]
+fn label_only_houses_are_the_annotated_ones_without_affordances_or_descriptions() {
+    let labels = load_suite(&suite_dir(), Variant::LabelOnly).unwrap();
+    let annotated = suite();
+    assert_eq!(labels.len(), annotated.len());
+    for (l, a) in labels.iter().zip(&annotated) {
+        assert!(l.graph_file.to_string_lossy().contains("labels"));
+        assert_eq!(l.tasks, a.tasks);
+        let ids = |g: &SceneGraph| -> Vec<(String, String)> {
+            g.rooms()
+                .chain(g.objects())
+                .map(|n| (n.id.clone(), n.tag.clone()))
+                .collect()
+        };
+        assert_eq!(ids(&l.graph), ids(&a.graph));
+        for n in l.graph.rooms().chain(l.graph.objects()) {
+            assert!(
+                n.affordances.is_empty() && n.description.is_empty(),
+                "{}",
+                n.id
+            );
+        }
+        assert!(a.graph.objects().any(|o| !o.affordances.is_empty()));
+    }
+}
+
+/// The lower-case words of `text`.
+fn words(text: &str) -> BTreeSet<String> {
+    text.split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(str::to_lowercase)
+        .collect()
+}
+
+#[test]
+fn a_third_of_the_tasks_share_no_word_with_their_answers_and_a_third_are_held_out() {
+    let houses = load_suite(&suite_dir(), Variant::LabelOnly).unwrap();
+    let (mut goals, mut wordless, mut held, mut all) = (0, 0, 0, 0);
+    let mut held_houses = BTreeSet::new();
+    for h in &houses {
+        let mut house_held = true;
+        for task in &h.tasks {
+            all += 1;
+            held += usize::from(task.split == Split::HeldOut);
+            house_held &= task.split == Split::HeldOut;
+            if task.kind == TaskKind::Unservable {
+                continue;
+            }
+            goals += 1;
+            let said = words(&task.instruction);
+            let shares = task.accepted.iter().flatten().any(|id| {
+                let tag = &h.graph.node(id).unwrap().tag;
+                words(tag)
+                    .iter()
+                    .any(|w| said.contains(w) || said.contains(&format!("{w}s")))
+            });
+            wordless += usize::from(!shares);
+        }
+        if house_held {
+            held_houses.insert(h.graph.scene().to_owned());
+        }
+    }
+    assert!(3 * wordless >= goals, "{wordless} of {goals} share no word");
+    assert!(3 * held >= all, "{held} of {all} held out");
+    assert_eq!(held_houses.len(), 2, "{held_houses:?}");
 }
