@@ -5,9 +5,10 @@
 //! paragraph of the navigation-relevant geometry. The reply must be one paragraph of plain
 //! text (code fences are stripped, whitespace folded) of at most
 //! [`VlmCaptionSettings::max_chars`]. Anything else — the model unreachable, an HTTP error
-//! after the retries, a timeout, a refusal, an empty, overlong or structured reply — falls
-//! back to the [`SceneDescriber`]'s caption, labelled as the describer's (logged at warn), so
-//! it is embedded and compared with describer captions only.
+//! after the retries, a timeout, a refusal, a reply cut off at `max_tokens`, an empty,
+//! overlong or structured reply — falls back to the [`SceneDescriber`]'s caption, labelled as
+//! the describer's (logged at warn), so it is embedded and compared with describer captions
+//! only.
 
 use crate::map::{MapView, render_scan};
 use serp_llm::{ChatModel, ChatRequest};

@@ -4,9 +4,10 @@
 //! ([`crate::map`]), asks the model for the reply schema and turns the reply into
 //! [`Advice`], with d_max and d_min kept from the context. The advice is passed through
 //! [`validate_advice`] (every clipped value is logged and named in the reason). Anything that
-//! goes wrong — the model unreachable, an HTTP error after the retries, a refusal, an
-//! unparsable or incomplete reply, a non-finite value — falls back to the
-//! [`OfflineAdvisor`], logged at warn and said in the reason, so ASE always gets advice.
+//! goes wrong — the model unreachable, an HTTP error after the retries, a refusal, a reply
+//! cut off at `max_tokens`, an unparsable or incomplete reply, a non-finite value — falls
+//! back to the [`OfflineAdvisor`], logged at warn and said in the reason, so ASE always gets
+//! advice.
 
 use crate::map::{MapView, render_local_map};
 use crate::prompt::{AdviceReply, reply_schema, system_prompt, user_prompt};

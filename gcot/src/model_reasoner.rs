@@ -8,8 +8,8 @@
 //! showed that can be expanded or contracted. A reply that breaks a rule is
 //! [`ReasonError::Invalid`], never an answer, so nothing the model did not see reaches a
 //! plan. Model failures (transport, HTTP status after the client's retries, refusals,
-//! unparsable content) are [`ReasonError::Model`]; the client retries, this module does
-//! not.
+//! replies cut off at `max_tokens`, unparsable content) are [`ReasonError::Model`]; the
+//! client retries, this module does not.
 //!
 //! The graph goes into the prompts only as [`GraphView::render`] text, explained once per
 //! system prompt by [`GRAPH_FORMAT`], so a model is charged the same graph tokens as every

@@ -38,6 +38,14 @@ pub enum LlmError {
     },
     /// The model refused to answer (`message.refusal`).
     Refusal(String),
+    /// The reply was cut off at the request's `max_tokens` (`finish_reason: "length"`), so
+    /// it is no answer, however it reads. Not retried: the same request would be cut again.
+    Truncated {
+        /// Tokens of the cut reply, as the server counted them (0 when it sent no `usage`).
+        completion_tokens: u64,
+        /// Start of the cut content.
+        content: String,
+    },
     /// The reply's content is not the JSON value asked for.
     Content {
         /// JSON path of the offending value (`.` for the whole value).
@@ -70,6 +78,13 @@ impl fmt::Display for LlmError {
                 write!(f, "malformed chat completion: {what}; body: {body}")
             }
             LlmError::Refusal(text) => write!(f, "the model refused: {text}"),
+            LlmError::Truncated {
+                completion_tokens,
+                content,
+            } => write!(
+                f,
+                "the reply was cut off at max_tokens ({completion_tokens} tokens); content: {content}"
+            ),
             LlmError::Content {
                 path,
                 message,

@@ -6,7 +6,8 @@
 //! the connection after every reply; once the script is used up it answers 500. Every request
 //! is recorded ([`RecordedRequest`]: method, path, headers, body) so tests can assert the exact
 //! wire format. Request bodies must come with a `Content-Length` (reqwest's JSON bodies do).
-//! [`chat_completion`] and [`refusal`] build exact OpenAI `chat.completion` reply bodies.
+//! [`chat_completion`], [`cut_off`] and [`refusal`] build exact OpenAI `chat.completion`
+//! reply bodies.
 
 use crate::chat::Usage;
 use serde_json::{Value, json};
@@ -76,6 +77,12 @@ impl ScriptedResponse {
 /// An OpenAI `chat.completion` reply body with one choice whose content is `content`.
 pub fn chat_completion(content: &str, usage: Usage) -> Value {
     completion_body(json!(content), Value::Null, "stop", usage)
+}
+
+/// An OpenAI `chat.completion` reply body whose content `content` was cut off at the
+/// request's `max_tokens` (`finish_reason: "length"`).
+pub fn cut_off(content: &str, usage: Usage) -> Value {
+    completion_body(json!(content), Value::Null, "length", usage)
 }
 
 /// An OpenAI `chat.completion` reply body in which the model refuses: `content` null,

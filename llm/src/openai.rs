@@ -4,9 +4,10 @@
 //! environment variable holds one; local servers need none). Replies with status 429 or 5xx,
 //! timeouts and connection errors are retried up to `max_retries` times, waiting
 //! `backoff_base · 2ⁿ` (or the server's `Retry-After` seconds), at most `backoff_max`; other
-//! 4xx replies are not retried. A server that rejects `json_schema` response formats (DashScope
-//! for some models, older local servers) is asked again with `json_object` and the schema in
-//! the prompt, and the client remembers that for its later calls.
+//! 4xx replies are not retried, nor is a reply cut off at `max_tokens` (an error, never an
+//! answer). A server that rejects `json_schema` response formats (DashScope for some models,
+//! older local servers) is asked again with `json_object` and the schema in the prompt, and
+//! the client remembers that for its later calls.
 
 use crate::chat::{ChatModel, ChatRequest, Completion, ResponseFormat};
 use crate::error::{LlmError, snippet};

@@ -83,7 +83,8 @@ struct WireUsage {
 }
 
 /// The content and usage of a 2xx reply body. A missing `usage` (some local servers) counts
-/// as zero tokens; anything else missing or mistyped is [`LlmError::Malformed`].
+/// as zero tokens; a reply cut off at `max_tokens` is [`LlmError::Truncated`]; anything else
+/// missing or mistyped is [`LlmError::Malformed`].
 pub(crate) fn parse_reply(body: &str) -> Result<(String, Usage), LlmError> {
     let malformed = |what: String| LlmError::Malformed {
         what,
@@ -103,13 +104,16 @@ pub(crate) fn parse_reply(body: &str) -> Result<(String, Usage), LlmError> {
             "`choices[0].message.content` is null".to_string(),
         ));
     };
-    if choice.finish_reason.as_deref() == Some("length") {
-        tracing::warn!("chat reply cut off at max_tokens");
-    }
     let usage = reply.usage.map_or(Usage::default(), |u| Usage {
         prompt_tokens: u.prompt_tokens,
         completion_tokens: u.completion_tokens,
     });
+    if choice.finish_reason.as_deref() == Some("length") {
+        return Err(LlmError::Truncated {
+            completion_tokens: usage.completion_tokens,
+            content: snippet(&content),
+        });
+    }
     Ok((content, usage))
 }
 
@@ -163,6 +167,15 @@ mod tests {
         assert_eq!(
             parse_reply(ok).unwrap(),
             ("hi".to_string(), Usage::default())
+        );
+        let cut = r#"{"choices":[{"message":{"content":"{\"a\""},"finish_reason":"length"}],
+            "usage":{"prompt_tokens":9,"completion_tokens":3}}"#;
+        assert_eq!(
+            parse_reply(cut).unwrap_err(),
+            LlmError::Truncated {
+                completion_tokens: 3,
+                content: r#"{"a""#.to_string()
+            }
         );
         let err = parse_reply(r#"{"choices":[{"message":{"content":7}}]}"#).unwrap_err();
         assert!(

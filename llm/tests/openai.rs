@@ -1,7 +1,7 @@
 //! OpenAiClient against the loopback server: real HTTP, exact wire format.
 
 use serde_json::json;
-use serp_llm::loopback::{LoopbackServer, ScriptedResponse, refusal};
+use serp_llm::loopback::{LoopbackServer, ScriptedResponse, cut_off, refusal};
 use serp_llm::{
     ChatModel, ChatRequest, Completion, LlmError, OpenAiClient, OpenAiSettings, ReplySchema,
     ResponseFormat, Usage,
@@ -291,6 +291,31 @@ fn malformed_replies_are_errors_naming_what_is_wrong() {
         err,
         LlmError::Refusal("I can't help with that.".to_string())
     );
+}
+
+#[test]
+fn a_reply_cut_off_at_max_tokens_is_an_error_even_when_it_parses() {
+    let usage = Usage {
+        prompt_tokens: 50,
+        completion_tokens: 256,
+    };
+    let (server, result) = call(
+        vec![
+            ScriptedResponse::json(200, &cut_off(r#"{"x": 1}"#, usage)),
+            ScriptedResponse::completion(r#"{"x": 2}"#),
+        ],
+        |_| {},
+    );
+    let err = result.unwrap_err();
+    assert_eq!(
+        err,
+        LlmError::Truncated {
+            completion_tokens: 256,
+            content: r#"{"x": 1}"#.to_string(),
+        }
+    );
+    assert!(err.to_string().contains("max_tokens"), "{err}");
+    assert_eq!(server.requests().len(), 1, "a cut reply is not retried");
 }
 
 #[test]
