@@ -13,7 +13,7 @@ use crate::map::{MapView, render_local_map};
 use crate::prompt::{AdviceReply, reply_schema, system_prompt, user_prompt};
 use serp_core::ase::advisor::validate_advice;
 use serp_core::ase::{Advice, Advisor, AdvisorContext, AdvisorError, OfflineAdvisor};
-use serp_llm::{ChatModel, ChatRequest, ResponseFormat, Usage, parse_json_reply};
+use serp_llm::{ChatModel, ChatRequest, LlmError, ResponseFormat, Usage, parse_json_reply};
 use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -49,7 +49,7 @@ impl Default for LlmAdvisorSettings {
 pub struct CallRecord {
     /// Wall time of the model call, retries included.
     pub latency: Duration,
-    /// Tokens used (zero when no reply came).
+    /// Tokens used, a reply cut off at `max_tokens` included (zero when no reply came).
     pub usage: Usage,
     /// The response format of the reply; `None` when no reply came.
     pub format: Option<ResponseFormat>,
@@ -117,7 +117,12 @@ impl<M: ChatModel> LlmAdvisor<M> {
         let start = Instant::now();
         let completion = self.model.complete(request);
         record.latency = start.elapsed();
-        let completion = completion.map_err(|e| e.to_string())?;
+        let completion = completion.map_err(|e| {
+            if let LlmError::Truncated { usage, .. } = &e {
+                record.usage = *usage;
+            }
+            e.to_string()
+        })?;
         (record.usage, record.format) = (completion.usage, Some(completion.format));
         let reply: AdviceReply =
             parse_json_reply(&completion.content).map_err(|e| e.to_string())?;

@@ -15,7 +15,7 @@ use serp_core::ase::{
     Outcome, Status, Tunables, WEIGHT_BOUNDS,
 };
 use serp_core::sensitivity::LossWeights;
-use serp_llm::loopback::{LoopbackServer, ScriptedResponse, refusal};
+use serp_llm::loopback::{LoopbackServer, ScriptedResponse, cut_off, refusal};
 use serp_llm::{OpenAiClient, OpenAiSettings, ResponseFormat, Usage};
 use std::time::Duration;
 
@@ -154,6 +154,10 @@ fn bad_replies_and_failed_calls_fall_back_to_the_offline_rules() {
     missing.as_object_mut().unwrap().remove("omega");
     let slow = || ScriptedResponse::completion(&good).with_delay(Duration::from_millis(2500));
     let error_500 = || ScriptedResponse::json(500, &json!({"error": {"message": "overloaded"}}));
+    let cut_usage = Usage {
+        prompt_tokens: 900,
+        completion_tokens: 400,
+    };
     let cases: Vec<(&str, Vec<ScriptedResponse>, &str)> = vec![
         (
             "NaN",
@@ -193,6 +197,11 @@ fn bad_replies_and_failed_calls_fall_back_to_the_offline_rules() {
             "refused",
         ),
         (
+            "cut off",
+            vec![ScriptedResponse::json(200, &cut_off(&good, cut_usage))],
+            "cut off at max_tokens",
+        ),
+        (
             "http 500",
             vec![
                 error_500(),
@@ -227,8 +236,12 @@ fn bad_replies_and_failed_calls_fall_back_to_the_offline_rules() {
             "{name}: {}",
             advice.reason
         );
-        let fallback = advisor.last_call().unwrap().fallback.unwrap();
+        let call = advisor.last_call().unwrap();
+        let fallback = call.fallback.unwrap();
         assert!(fallback.contains(why), "{name}: {fallback}");
+        if name == "cut off" {
+            assert_eq!(call.usage, cut_usage, "a cut reply's tokens are recorded");
+        }
     }
 }
 

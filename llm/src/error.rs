@@ -1,5 +1,6 @@
 //! [`LlmError`]: everything that can go wrong asking a chat model.
 
+use crate::chat::Usage;
 use std::fmt;
 
 /// Longest excerpt of a reply body or content kept in an error, in bytes.
@@ -41,8 +42,8 @@ pub enum LlmError {
     /// The reply was cut off at the request's `max_tokens` (`finish_reason: "length"`), so
     /// it is no answer, however it reads. Not retried: the same request would be cut again.
     Truncated {
-        /// Tokens of the cut reply, as the server counted them (0 when it sent no `usage`).
-        completion_tokens: u64,
+        /// Tokens the call used, as the server counted them (zero when it sent no `usage`).
+        usage: Usage,
         /// Start of the cut content.
         content: String,
     },
@@ -78,12 +79,10 @@ impl fmt::Display for LlmError {
                 write!(f, "malformed chat completion: {what}; body: {body}")
             }
             LlmError::Refusal(text) => write!(f, "the model refused: {text}"),
-            LlmError::Truncated {
-                completion_tokens,
-                content,
-            } => write!(
+            LlmError::Truncated { usage, content } => write!(
                 f,
-                "the reply was cut off at max_tokens ({completion_tokens} tokens); content: {content}"
+                "the reply was cut off at max_tokens ({} tokens); content: {content}",
+                usage.completion_tokens
             ),
             LlmError::Content {
                 path,

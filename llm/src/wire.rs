@@ -110,7 +110,7 @@ pub(crate) fn parse_reply(body: &str) -> Result<(String, Usage), LlmError> {
     });
     if choice.finish_reason.as_deref() == Some("length") {
         return Err(LlmError::Truncated {
-            completion_tokens: usage.completion_tokens,
+            usage,
             content: snippet(&content),
         });
     }
@@ -173,7 +173,10 @@ mod tests {
         assert_eq!(
             parse_reply(cut).unwrap_err(),
             LlmError::Truncated {
-                completion_tokens: 3,
+                usage: Usage {
+                    prompt_tokens: 9,
+                    completion_tokens: 3
+                },
                 content: r#"{"a""#.to_string()
             }
         );

@@ -310,7 +310,7 @@ fn a_reply_cut_off_at_max_tokens_is_an_error_even_when_it_parses() {
     assert_eq!(
         err,
         LlmError::Truncated {
-            completion_tokens: 256,
+            usage,
             content: r#"{"x": 1}"#.to_string(),
         }
     );
