@@ -1,11 +1,15 @@
 //! [`ModelReasoner`]: the planners' questions ([`Reasoner`]) answered by a chat model.
 //!
 //! Each step is one chat call at temperature 0 with a strict JSON schema (every property
-//! required, nothing else allowed) and a `max_tokens` sized for its reply. The reply is
-//! parsed with [`parse_json_reply`] and then checked against the question: sub-tasks must
-//! be non-empty and at most [`MAX_SUBTASKS`], selected ids must be candidates, visited ids
-//! must be rooms or objects the view showed, and an explored room must be one the view
-//! showed that can be expanded or contracted. A reply that breaks a rule is
+//! required, nothing else allowed) and a `max_tokens` sized for its reply. The schemas carry
+//! the rules a server can enforce while it generates: 1 to [`MAX_SUBTASKS`] sub-tasks, and
+//! a selection of at most as many ids as there are candidates, each one of them (a
+//! selection from no candidates is empty without a call). The reply is parsed with
+//! [`parse_json_reply`] and then checked against the question all the same, for servers
+//! that do not enforce schemas: sub-tasks must be non-empty and at most [`MAX_SUBTASKS`],
+//! selected ids must be candidates, visited ids must be rooms or objects the view showed,
+//! and an explored room must be one the view showed that can be expanded or contracted.
+//! A reply that breaks a rule is
 //! [`ReasonError::Invalid`], never an answer, so nothing the model did not see reaches a
 //! plan. Model failures (transport, HTTP status after the client's retries, refusals,
 //! replies cut off at `max_tokens`, unparsable content) are [`ReasonError::Model`]; the
@@ -153,7 +157,12 @@ impl<M: ChatModel> Reasoner for ModelReasoner<M> {
     fn decompose(&self, task: &str) -> Result<Answer<Vec<String>>, ReasonError> {
         let schema = strict_schema(
             "gcot_decompose",
-            json!({"subtasks": {"type": "array", "items": {"type": "string"}}}),
+            json!({"subtasks": {
+                "type": "array",
+                "items": {"type": "string"},
+                "minItems": 1,
+                "maxItems": MAX_SUBTASKS,
+            }}),
         );
         let user = format!("Instruction: {}", one_line(task));
         let system = format!("{DECOMPOSE_PROMPT} At most {MAX_SUBTASKS} sub-tasks.");
@@ -166,10 +175,18 @@ impl<M: ChatModel> Reasoner for ModelReasoner<M> {
     }
 
     fn select(&self, question: &SelectQuestion<'_>) -> Result<Answer<Vec<String>>, ReasonError> {
+        let ids: Vec<&str> = question.candidates.iter().map(|c| c.id.as_str()).collect();
+        if ids.is_empty() {
+            return Ok(Answer::free(Vec::new()));
+        }
         let schema = strict_schema(
             "gcot_select",
             json!({
-                "selected": {"type": "array", "items": {"type": "string"}},
+                "selected": {
+                    "type": "array",
+                    "items": {"type": "string", "enum": ids},
+                    "maxItems": ids.len(),
+                },
                 "reason": {"type": "string"},
             }),
         );
@@ -185,7 +202,7 @@ impl<M: ChatModel> Reasoner for ModelReasoner<M> {
         }
         let reply: Answer<SelectReply> =
             self.ask(SELECT_PROMPT.to_owned(), user, schema, SELECT_MAX_TOKENS)?;
-        let offered: BTreeSet<&str> = question.candidates.iter().map(|c| c.id.as_str()).collect();
+        let offered: BTreeSet<&str> = ids.into_iter().collect();
         let selected = valid_selection(reply.value.selected, &offered)?;
         Ok(Answer {
             value: selected,

@@ -5,9 +5,9 @@ mod common;
 
 use serde_json::{Value, json};
 use serp_gcot::{
-    Candidate, Explore, ExploreQuestion, GRAPH_FORMAT, GraphView, ModelReasoner, NodeKind,
-    PlanAnswer, PlanQuestion, ReasonError, Reasoner, SceneGraph, SelectQuestion, feature_text,
-    load_json,
+    Candidate, Explore, ExploreQuestion, GRAPH_FORMAT, GraphView, MAX_SUBTASKS, ModelReasoner,
+    NodeKind, PlanAnswer, PlanQuestion, ReasonError, Reasoner, SceneGraph, SelectQuestion,
+    feature_text, load_json,
 };
 use serp_llm::loopback::{LoopbackServer, RecordedRequest, ScriptedResponse, refusal};
 use serp_llm::{LlmError, OpenAiClient, OpenAiSettings, Usage};
@@ -147,6 +147,13 @@ fn decompose_returns_the_models_subtasks_and_usage() {
     let requests = server.requests();
     assert_eq!(requests.len(), 1);
     assert_strict_request(&requests[0], "gcot_decompose", &["subtasks"]);
+    let subtasks =
+        &requests[0].body["response_format"]["json_schema"]["schema"]["properties"]["subtasks"];
+    assert_eq!(
+        (&subtasks["minItems"], &subtasks["maxItems"]),
+        (&json!(1), &json!(MAX_SUBTASKS)),
+        "the server is told the count rule"
+    );
     let (system, user) = messages(&requests[0]);
     assert!(
         system.contains("sub-task") && system.contains("At most 8"),
@@ -189,12 +196,38 @@ fn select_keeps_candidates_once_in_the_models_order() {
     assert_eq!(answer.usage, USAGE);
     let requests = server.requests();
     assert_strict_request(&requests[0], "gcot_select", &["selected", "reason"]);
+    let selected =
+        &requests[0].body["response_format"]["json_schema"]["schema"]["properties"]["selected"];
+    assert_eq!(
+        selected["items"]["enum"],
+        json!(["kitchen_sink", "bathroom_sink", "bathroom"]),
+        "only candidates can be selected"
+    );
+    assert_eq!(selected["maxItems"], 3);
     let (_, user) = messages(&requests[0]);
     for c in &offered {
         assert!(user.contains(&format!("{}: {}\n", c.id, c.text)), "{user}");
     }
     assert!(user.contains(&context[0]), "{user}");
     assert!(user.contains("wash hands since they are dirty"), "{user}");
+}
+
+#[test]
+fn select_from_no_candidates_is_empty_without_asking() {
+    let graph = home();
+    let (server, r) = reasoner(vec![]);
+    let question = SelectQuestion {
+        task: TASK,
+        subtask: "wash hands",
+        candidates: &[],
+        context: &[],
+        graph: &graph,
+    };
+    assert_eq!(
+        r.select(&question).unwrap(),
+        serp_gcot::Answer::free(vec![])
+    );
+    assert!(server.requests().is_empty());
 }
 
 #[test]
