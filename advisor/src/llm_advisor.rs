@@ -4,15 +4,16 @@
 //! ([`crate::map`]), asks the model for the reply schema and turns the reply into
 //! [`Advice`], with d_max and d_min kept from the context. The advice is passed through
 //! [`validate_advice`] (every clipped value is logged and named in the reason). Anything that
-//! goes wrong — the model unreachable, an HTTP error after the retries, a refusal, an
-//! unparsable or incomplete reply, a non-finite value — falls back to the
-//! [`OfflineAdvisor`], logged at warn and said in the reason, so ASE always gets advice.
+//! goes wrong — the model unreachable, an HTTP error after the retries, a refusal, a reply
+//! cut off at `max_tokens`, an unparsable or incomplete reply, a non-finite value — falls
+//! back to the [`OfflineAdvisor`], logged at warn and said in the reason, so ASE always gets
+//! advice.
 
 use crate::map::{MapView, render_local_map};
 use crate::prompt::{AdviceReply, reply_schema, system_prompt, user_prompt};
 use serp_core::ase::advisor::validate_advice;
 use serp_core::ase::{Advice, Advisor, AdvisorContext, AdvisorError, OfflineAdvisor};
-use serp_llm::{ChatModel, ChatRequest, ResponseFormat, Usage, parse_json_reply};
+use serp_llm::{ChatModel, ChatRequest, LlmError, ResponseFormat, Usage, parse_json_reply};
 use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -48,7 +49,7 @@ impl Default for LlmAdvisorSettings {
 pub struct CallRecord {
     /// Wall time of the model call, retries included.
     pub latency: Duration,
-    /// Tokens used (zero when no reply came).
+    /// Tokens used, a reply cut off at `max_tokens` included (zero when no reply came).
     pub usage: Usage,
     /// The response format of the reply; `None` when no reply came.
     pub format: Option<ResponseFormat>,
@@ -116,7 +117,12 @@ impl<M: ChatModel> LlmAdvisor<M> {
         let start = Instant::now();
         let completion = self.model.complete(request);
         record.latency = start.elapsed();
-        let completion = completion.map_err(|e| e.to_string())?;
+        let completion = completion.map_err(|e| {
+            if let LlmError::Truncated { usage, .. } = &e {
+                record.usage = *usage;
+            }
+            e.to_string()
+        })?;
         (record.usage, record.format) = (completion.usage, Some(completion.format));
         let reply: AdviceReply =
             parse_json_reply(&completion.content).map_err(|e| e.to_string())?;

@@ -1,5 +1,6 @@
 //! [`LlmError`]: everything that can go wrong asking a chat model.
 
+use crate::chat::Usage;
 use std::fmt;
 
 /// Longest excerpt of a reply body or content kept in an error, in bytes.
@@ -38,6 +39,14 @@ pub enum LlmError {
     },
     /// The model refused to answer (`message.refusal`).
     Refusal(String),
+    /// The reply was cut off at the request's `max_tokens` (`finish_reason: "length"`), so
+    /// it is no answer, however it reads. Not retried: the same request would be cut again.
+    Truncated {
+        /// Tokens the call used, as the server counted them (zero when it sent no `usage`).
+        usage: Usage,
+        /// Start of the cut content.
+        content: String,
+    },
     /// The reply's content is not the JSON value asked for.
     Content {
         /// JSON path of the offending value (`.` for the whole value).
@@ -70,6 +79,11 @@ impl fmt::Display for LlmError {
                 write!(f, "malformed chat completion: {what}; body: {body}")
             }
             LlmError::Refusal(text) => write!(f, "the model refused: {text}"),
+            LlmError::Truncated { usage, content } => write!(
+                f,
+                "the reply was cut off at max_tokens ({} tokens); content: {content}",
+                usage.completion_tokens
+            ),
             LlmError::Content {
                 path,
                 message,
