@@ -13,7 +13,6 @@
 mod caption;
 mod describe;
 mod entry;
-mod frame;
 mod recall;
 pub mod store;
 
@@ -21,4 +20,5 @@ pub use caption::{Caption, DESCRIBER, ScanScene, SceneCaptioner};
 pub use describe::{SceneDescriber, SceneSummary};
 pub use entry::{CaptionEmbedding, Entry, Outcome};
 pub use recall::{Match, Recall, RecallConfig};
+pub use serp_journal::JournalError;
 pub use store::{Contents, Damage, DamageKind, Store, StoreError};

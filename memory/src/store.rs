@@ -1,7 +1,9 @@
 //! The persistent store: one append-only file of [`Entry`] records.
 //!
-//! - **Framing**: each record carries a magic, a version, its length and a CRC32 (layout in
-//!   the `frame` module's docs); the payload is the entry's JSON.
+//! The file is a [`serp_journal`] journal of magic `FF 'S' 'P' 'M'` (0xFF never occurs in
+//! UTF-8, so never inside a JSON payload), payload version 1 = the entry's JSON; the
+//! journal's docs give the record layout and its crash-safety rules:
+//!
 //! - **Appends** write one whole record with a single `write_all`, then `sync_data`: once
 //!   [`Store::append`] returns, the record survives a power cut.
 //! - **Crash safety**: [`Store::open`] reads every record. A torn or corrupt *last* record
@@ -20,15 +22,19 @@
 //!   torn tail.
 
 use serde::Serialize;
+use serp_journal::{Format, Journal, JournalError};
 use std::collections::HashMap;
 use std::fmt;
-use std::fs::{File, OpenOptions, TryLockError};
-use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use crate::entry::{CaptionEmbedding, Entry};
-use crate::frame::{self, MAX_PAYLOAD, Scanned, VERSION};
+
+/// The store's records: magic `FF 'S' 'P' 'M'`, payload version 1 = JSON of [`Entry`].
+pub(crate) const FORMAT: Format = Format {
+    magic: [0xFF, b'S', b'P', b'M'],
+    version: 1,
+};
 
 /// What kind of damage [`Store::open`] found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -58,24 +64,11 @@ pub struct Damage {
 /// Why the store could not be opened or appended to. Every variant names the file.
 #[derive(Debug)]
 pub enum StoreError {
-    /// An I/O call failed at `offset` of `path`.
-    Io {
-        /// The store file.
-        path: PathBuf,
-        /// Where in the file [byte offset].
-        offset: u64,
-        /// What was being done ("open", "read", "append", …).
-        action: &'static str,
-        /// The system error.
-        source: io::Error,
-    },
-    /// Another open [`Store`] (this or another process) holds the file's lock.
-    Locked {
-        /// The store file.
-        path: PathBuf,
-    },
-    /// The entry cannot be written (it does not serialise, or it is larger than a record
-    /// may be).
+    /// The file could not be opened, locked, read or appended to; the [`JournalError`]
+    /// says which, at what offset and why. [`JournalError::Locked`]: another open
+    /// [`Store`] (this or another process) holds the file's lock.
+    File(JournalError),
+    /// The entry does not serialise.
     Encode {
         /// The store file.
         path: PathBuf,
@@ -87,17 +80,12 @@ pub enum StoreError {
 impl fmt::Display for StoreError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            StoreError::Io {
-                path,
-                offset,
-                action,
-                source,
-            } => write!(f, "{}: {action} at byte {offset}: {source}", path.display()),
-            StoreError::Locked { path } => write!(
+            StoreError::File(JournalError::Locked { path }) => write!(
                 f,
                 "{}: locked by another open parameter memory (another serpd?)",
                 path.display()
             ),
+            StoreError::File(e) => e.fmt(f),
             StoreError::Encode { path, reason } => {
                 write!(f, "{}: cannot write entry: {reason}", path.display())
             }
@@ -108,9 +96,15 @@ impl fmt::Display for StoreError {
 impl std::error::Error for StoreError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            StoreError::Io { source, .. } => Some(source),
-            StoreError::Locked { .. } | StoreError::Encode { .. } => None,
+            StoreError::File(e) => std::error::Error::source(e),
+            StoreError::Encode { .. } => None,
         }
+    }
+}
+
+impl From<JournalError> for StoreError {
+    fn from(e: JournalError) -> Self {
+        StoreError::File(e)
     }
 }
 
@@ -121,63 +115,63 @@ pub struct Contents {
     pub entries: Vec<Entry>,
     /// The byte ranges that yielded no entry, in file order.
     pub damage: Vec<Damage>,
-    /// End of the last intact record [bytes]: where the next record goes.
-    valid_len: u64,
-    /// Whether bytes after `valid_len` must be cut off before the next append.
-    torn_tail: bool,
 }
 
 impl Contents {
-    /// Decodes the records of `bytes` (the file `path`); damage is logged as a warning.
-    fn parse(path: &Path, bytes: &[u8]) -> Contents {
-        let mut contents = Contents::default();
-        for scanned in frame::scan(bytes) {
-            contents.take(path, scanned);
-        }
-        contents
-    }
-
-    /// Files one scan result: an entry, or a damage note with its warning.
-    fn take(&mut self, path: &Path, scanned: Scanned<'_>) {
-        let (kind, start, end, why) = match scanned {
-            Scanned::Frame(f) => {
-                self.valid_len = f.end as u64;
-                let decoded = match f.version {
-                    VERSION => {
-                        serde_json::from_slice::<Entry>(f.payload).map_err(|e| e.to_string())
-                    }
-                    v => Err(format!("payload version {v}, this build reads {VERSION}")),
+    /// Decodes the records of the journal `read` from the file `path`; damage is logged
+    /// as a warning, in file order.
+    fn decode(path: &Path, read: serp_journal::Contents) -> Contents {
+        let mut entries = Vec::new();
+        let mut skipped: Vec<(Damage, String)> = read
+            .damage
+            .iter()
+            .map(|d| {
+                let (kind, why) = match d.kind {
+                    serp_journal::DamageKind::TornTail => (
+                        DamageKind::TornTail,
+                        "torn or corrupt last record; cut off before the next append",
+                    ),
+                    serp_journal::DamageKind::Corrupt => (
+                        DamageKind::Corrupt,
+                        "corrupt record; resynchronised on the next intact one",
+                    ),
                 };
-                match decoded {
-                    Ok(entry) => {
-                        self.entries.push(entry);
-                        return;
-                    }
-                    Err(why) => (DamageKind::Undecodable, f.start, f.end, why),
+                let (start, end) = (d.start, d.end);
+                (Damage { kind, start, end }, why.to_owned())
+            })
+            .collect();
+        for record in read.records {
+            let decoded = match record.version {
+                v if v == FORMAT.version => {
+                    serde_json::from_slice::<Entry>(&record.payload).map_err(|e| e.to_string())
+                }
+                v => Err(format!(
+                    "payload version {v}, this build reads {}",
+                    FORMAT.version
+                )),
+            };
+            match decoded {
+                Ok(entry) => entries.push(entry),
+                Err(why) => {
+                    let (start, end) = (record.start, record.end);
+                    let kind = DamageKind::Undecodable;
+                    skipped.push((Damage { kind, start, end }, why));
                 }
             }
-            Scanned::Garbage { start, end, tail } => {
-                if tail {
-                    self.torn_tail = true;
-                    let why = "torn or corrupt last record; cut off before the next append";
-                    (DamageKind::TornTail, start, end, why.to_owned())
-                } else {
-                    let why = "corrupt record; resynchronised on the next intact one";
-                    (DamageKind::Corrupt, start, end, why.to_owned())
-                }
-            }
-        };
-        tracing::warn!(
-            file = %path.display(),
-            start,
-            end,
-            "parameter memory: skipped bytes {start}..{end}: {why}"
-        );
-        self.damage.push(Damage {
-            kind,
-            start: start as u64,
-            end: end as u64,
-        });
+        }
+        skipped.sort_by_key(|(d, _)| d.start);
+        for (Damage { start, end, .. }, why) in &skipped {
+            tracing::warn!(
+                file = %path.display(),
+                start,
+                end,
+                "parameter memory: skipped bytes {start}..{end}: {why}"
+            );
+        }
+        Contents {
+            entries,
+            damage: skipped.into_iter().map(|(d, _)| d).collect(),
+        }
     }
 }
 
@@ -186,8 +180,7 @@ impl Contents {
 /// [`Store::initial_params`]).
 #[derive(Debug)]
 pub struct Store {
-    path: PathBuf,
-    file: File,
+    journal: Journal,
     contents: Contents,
     /// Captions of entries from another embedder, re-embedded by the embedder of a query:
     /// entry index → embedding.
@@ -201,35 +194,10 @@ impl Store {
     /// Errors: [`StoreError::Locked`] if another open store holds the file;
     /// [`StoreError::Io`] if it cannot be created or read.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, StoreError> {
-        let path = path.as_ref().to_path_buf();
-        let io_err = |offset, action, source| StoreError::Io {
-            path: path.clone(),
-            offset,
-            action,
-            source,
-        };
-        let existed = path.exists();
-        let mut file = OpenOptions::new()
-            .read(true)
-            .append(true)
-            .create(true)
-            .open(&path)
-            .map_err(|e| io_err(0, "open", e))?;
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => return Err(StoreError::Locked { path }),
-            Err(TryLockError::Error(e)) => return Err(io_err(0, "lock", e)),
-        }
-        if !existed {
-            sync_parent(&path).map_err(|e| io_err(0, "sync the directory of", e))?;
-        }
-        let mut bytes = Vec::new();
-        file.read_to_end(&mut bytes)
-            .map_err(|e| io_err(bytes.len() as u64, "read", e))?;
+        let (journal, read) = Journal::open(path.as_ref(), FORMAT)?;
         Ok(Store {
-            contents: Contents::parse(&path, &bytes),
-            path,
-            file,
+            contents: Contents::decode(journal.path(), read),
+            journal,
             reembedded: Mutex::new(HashMap::new()),
         })
     }
@@ -241,13 +209,7 @@ impl Store {
     /// Errors: [`StoreError::Io`] if the file cannot be read (a missing file included).
     pub fn read(path: impl AsRef<Path>) -> Result<Contents, StoreError> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|source| StoreError::Io {
-            path: path.to_path_buf(),
-            offset: 0,
-            action: "read",
-            source,
-        })?;
-        Ok(Contents::parse(path, &bytes))
+        Ok(Contents::decode(path, Journal::read(path, FORMAT)?))
     }
 
     /// Appends `entry` durably: one record written with a single `write_all`, then
@@ -257,54 +219,13 @@ impl Store {
     /// cut back to its last intact record (best effort; the next [`Store::open`] skips a
     /// torn tail anyway) and the entry is not added.
     pub fn append(&mut self, entry: Entry) -> Result<(), StoreError> {
-        let payload = serde_json::to_vec(&entry).map_err(|e| self.encode_err(e.to_string()))?;
-        if payload.len() > MAX_PAYLOAD {
-            let reason = format!(
-                "{} bytes, a record holds at most {MAX_PAYLOAD}",
-                payload.len()
-            );
-            return Err(self.encode_err(reason));
-        }
-        let record = frame::encode(&payload);
-        if self.contents.torn_tail {
-            self.cut_back()
-                .map_err(|e| self.io_err("truncate the torn tail", e))?;
-            self.contents.torn_tail = false;
-        }
-        if let Err(e) = self
-            .file
-            .write_all(&record)
-            .and_then(|()| self.file.sync_data())
-        {
-            // Leave no partial record behind; if even that fails, open() will skip it.
-            self.contents.torn_tail = self.cut_back().is_err();
-            return Err(self.io_err("append", e));
-        }
-        self.contents.valid_len += record.len() as u64;
+        let payload = serde_json::to_vec(&entry).map_err(|e| StoreError::Encode {
+            path: self.journal.path().to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        self.journal.append(&[payload])?;
         self.contents.entries.push(entry);
         Ok(())
-    }
-
-    /// Truncates the file to the end of its last intact record and syncs.
-    fn cut_back(&self) -> io::Result<()> {
-        self.file.set_len(self.contents.valid_len)?;
-        self.file.sync_data()
-    }
-
-    fn io_err(&self, action: &'static str, source: io::Error) -> StoreError {
-        StoreError::Io {
-            path: self.path.clone(),
-            offset: self.contents.valid_len,
-            action,
-            source,
-        }
-    }
-
-    fn encode_err(&self, reason: String) -> StoreError {
-        StoreError::Encode {
-            path: self.path.clone(),
-            reason,
-        }
     }
 
     /// Every decoded entry, in file (append) order.
@@ -320,17 +241,8 @@ impl Store {
 
     /// The store file.
     pub fn path(&self) -> &Path {
-        &self.path
+        self.journal.path()
     }
-}
-
-/// Syncs the directory holding `path`, so a newly created file survives a power cut.
-fn sync_parent(path: &Path) -> io::Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    File::open(dir)?.sync_all()
 }
 
 #[cfg(test)]
@@ -341,8 +253,12 @@ mod tests {
     fn an_intact_record_that_does_not_decode_is_skipped_and_kept() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("memory.serp");
-        let unknown = frame::encode(b"{\"from\": \"a newer serp\"}");
-        std::fs::write(&path, &unknown).unwrap();
+        Journal::open(&path, FORMAT)
+            .unwrap()
+            .0
+            .append(&[b"{\"from\": \"a newer serp\"}"])
+            .unwrap();
+        let unknown = std::fs::read(&path).unwrap();
         let mut store = Store::open(&path).unwrap();
         assert!(store.entries().is_empty());
         let damage = [Damage {

@@ -6,7 +6,7 @@ mod common;
 use std::path::Path;
 
 use serp_embed::HashEmbedder;
-use serp_memory::{Damage, DamageKind, Entry, Store, StoreError};
+use serp_memory::{Damage, DamageKind, Entry, JournalError, Store, StoreError};
 
 /// `n` distinct entries with short (32-d) embeddings, so records stay small.
 fn entries(n: usize) -> Vec<Entry> {
@@ -118,7 +118,7 @@ fn a_second_open_fails_to_lock_until_the_first_is_dropped() {
     let path = dir.path().join("memory.serp");
     let first = Store::open(&path).unwrap();
     match Store::open(&path) {
-        Err(e @ StoreError::Locked { .. }) => {
+        Err(e @ StoreError::File(JournalError::Locked { .. })) => {
             assert!(e.to_string().contains("memory.serp"), "{e}");
         }
         other => panic!("expected Locked, got {other:?}"),
