@@ -3,45 +3,12 @@
 
 mod common;
 
-use std::net::{TcpListener, TcpStream};
-use std::process::{Child, Command, Stdio};
+use std::net::TcpStream;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use serp_gcot_api::client::{ClientSettings, GcotClient};
+use common::binary::{BIN, Service, client, free_port};
 use serp_gcot_api::{Method, PlanRequest};
-
-const BIN: &str = env!("CARGO_BIN_EXE_serp-gcot");
-
-/// A port nothing listens on right now.
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
-
-/// Kills the service when the test ends, passing or not.
-struct Service(Child);
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn client(port: u16, token: Option<&str>) -> GcotClient {
-    GcotClient::new(ClientSettings {
-        base_url: format!("http://127.0.0.1:{port}"),
-        token: token.map(str::to_owned),
-        timeout: Duration::from_secs(5),
-        // The service needs a moment to embed the graph and bind: connection refused is
-        // retried with backoff.
-        retries: 8,
-        backoff: Duration::from_millis(100),
-    })
-    .unwrap()
-}
 
 #[test]
 fn serve_answers_health_and_plans_over_http() {

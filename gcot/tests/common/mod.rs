@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod binary;
 pub mod wire;
 
 /// Path of a file or directory under `gcot/graphs/`.
