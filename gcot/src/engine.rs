@@ -11,6 +11,10 @@
 //! current index and results do not depend on timing. Sessions remember what their earlier requests learnt (the feedback lines), so a
 //! replan starts with that context. Requests are serialised on the graph's lock: each
 //! plans against one consistent graph.
+//!
+//! With a state file ([`Engine::keep_state`]) every change feedback makes to the graph is
+//! appended to it, synced, before the change is made and the request planned; at start the
+//! file's updates are replayed onto the graph in order (see [`crate::state`]).
 
 use std::collections::{BTreeSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -23,6 +27,7 @@ use serp_gcot_api::{
     ApiError, ErrorCode, Feedback, Health, Method, PlanRequest, PlanResponse, Point, TokenFigures,
 };
 
+use crate::error::GraphError;
 use crate::gcot::{DEFAULT_TOP_K, Gcot};
 use crate::graph::{EdgeState, SceneGraph};
 use crate::plan::{distance, plan_text, room_at};
@@ -31,6 +36,7 @@ use crate::query_cache::QueryCache;
 use crate::reason::Reasoner;
 use crate::retrieve::{RetrievalIndex, RetrieveError};
 use crate::sayplan::SayPlan;
+use crate::state::{Change, StateFile, Update};
 use crate::tokens::TokenCounter;
 use crate::view::GraphView;
 
@@ -72,6 +78,17 @@ struct State {
     /// Objects removed by feedback, so a repeated report is not an error.
     removed: BTreeSet<String>,
     sessions: VecDeque<(String, Vec<String>)>,
+    /// Where the graph's updates are kept, if anywhere.
+    state_file: Option<StateFile>,
+}
+
+/// What [`Engine::keep_state`] replayed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Replayed {
+    /// Updates made to the graph.
+    pub applied: usize,
+    /// Updates that no longer fit the graph (an unknown node), skipped with a warning.
+    pub skipped: usize,
 }
 
 /// The engine (module docs).
@@ -127,6 +144,7 @@ impl Engine {
                 full_tokens,
                 removed: BTreeSet::new(),
                 sessions: VecDeque::new(),
+                state_file: None,
             })),
             embedder,
             reasoner,
@@ -135,6 +153,49 @@ impl Engine {
             scene,
             nodes,
         }
+    }
+
+    /// Replays `kept` (the updates read from `file`) onto the graph in order, then keeps
+    /// every later change in `file`; call it before serving. An update that no longer fits
+    /// the graph (it names a node or passage the graph does not have) is skipped with a
+    /// warning naming it. Logs how many were replayed.
+    ///
+    /// Errors: re-embedding the feature texts the replay changed failed; the engine then
+    /// holds the replayed graph with its old vectors and keeps nothing: do not serve it.
+    pub fn keep_state(&self, file: StateFile, kept: &[Update]) -> Result<Replayed, RetrieveError> {
+        let mut guard = self.lock();
+        let state = &mut *guard;
+        let mut replayed = Replayed {
+            applied: 0,
+            skipped: 0,
+        };
+        for (i, update) in kept.iter().enumerate() {
+            match fold(&mut state.graph, &mut state.removed, &update.change) {
+                Ok(_) => replayed.applied += 1,
+                Err(e) => {
+                    replayed.skipped += 1;
+                    tracing::warn!(
+                        file = %file.path().display(),
+                        update = i,
+                        "GCOT state: update {i} `{update}` no longer fits the graph ({e}); skipped"
+                    );
+                }
+            }
+        }
+        if replayed.applied > 0 {
+            self.graph_changed(state);
+            state.index.refresh(&state.graph, self.embedder.as_ref())?;
+        }
+        tracing::info!(
+            file = %file.path().display(),
+            replayed = replayed.applied,
+            skipped = replayed.skipped,
+            "GCOT state: replayed {} of {} kept updates onto the graph",
+            replayed.applied,
+            kept.len()
+        );
+        state.state_file = Some(file);
+        Ok(replayed)
     }
 
     /// A copy of the long-term graph as it is now.
@@ -161,7 +222,8 @@ impl Engine {
         }
         self.await_refresh();
         let mut state = self.lock();
-        let updates = self.apply_feedback(&mut state, &request.feedback)?;
+        let updates =
+            self.apply_feedback(&mut state, &request.feedback, request.session.as_deref())?;
         if !updates.is_empty() {
             self.start_refresh();
         }
@@ -211,11 +273,13 @@ impl Engine {
         }
     }
 
-    /// Folds `feedback` into the graph, all or nothing; returns a line per change.
+    /// Folds `feedback` into the graph, all or nothing; returns a line per report. The
+    /// changes are kept in the state file, if there is one, before they are made.
     fn apply_feedback(
         &self,
         state: &mut State,
         feedback: &[Feedback],
+        session: Option<&str>,
     ) -> Result<Vec<String>, ApiError> {
         if feedback.is_empty() {
             return Ok(Vec::new());
@@ -223,67 +287,89 @@ impl Engine {
         let mut graph = state.graph.clone();
         let mut removed = state.removed.clone();
         let mut lines = Vec::new();
+        let mut updates = Vec::new();
         for (i, f) in feedback.iter().enumerate() {
-            let line = self.apply_one(&mut graph, &mut removed, f).map_err(|why| {
+            let (line, change) = self.apply_one(&mut graph, &mut removed, f).map_err(|why| {
                 ApiError::new(ErrorCode::UnknownNode, format!("feedback[{i}]: {why}"))
             })?;
             lines.push(line);
+            updates.extend(change.map(|c| Update::now(session, c)));
         }
-        state.index.retain(&graph);
-        state.full_tokens = self.counter.view_tokens(&graph, &GraphView::full(&graph));
-        self.nodes.store(node_count(&graph), Ordering::Relaxed);
+        if let Some(file) = state.state_file.as_mut()
+            && !updates.is_empty()
+        {
+            file.append(&updates).map_err(|e| {
+                tracing::error!(error = %e, "GCOT state: the feedback could not be kept");
+                ApiError::new(
+                    ErrorCode::Internal,
+                    format!("the feedback was not applied: keeping it failed: {e}"),
+                )
+            })?;
+        }
         state.graph = graph;
         state.removed = removed;
+        self.graph_changed(state);
         Ok(lines)
     }
 
+    /// Brings what is derived from the graph up to date with it, at once: drops removed
+    /// nodes from the index, recounts the full graph's tokens and the nodes.
+    fn graph_changed(&self, state: &mut State) {
+        state.index.retain(&state.graph);
+        state.full_tokens = self
+            .counter
+            .view_tokens(&state.graph, &GraphView::full(&state.graph));
+        self.nodes
+            .store(node_count(&state.graph), Ordering::Relaxed);
+    }
+
+    /// Applies one report; returns its line and the change it made, if any.
     fn apply_one(
         &self,
         graph: &mut SceneGraph,
         removed: &mut BTreeSet<String>,
         feedback: &Feedback,
-    ) -> Result<String, String> {
-        match feedback {
+    ) -> Result<(String, Option<Change>), GraphError> {
+        let change = match feedback {
             Feedback::ObjectMissing { id } if removed.contains(id) => {
-                Ok(format!("{id} was already removed"))
+                return Ok((format!("{id} was already removed"), None));
             }
-            Feedback::ObjectMissing { id } => {
-                let object = graph.remove_object(id).map_err(|e| e.to_string())?;
-                removed.insert(id.clone());
-                Ok(format!(
-                    "{id}[{}] is gone from where it was recorded: removed",
-                    object.tag
-                ))
-            }
-            Feedback::PassageBlocked { from, to } => {
-                graph
-                    .set_edge_state(from, to, EdgeState::Blocked)
-                    .map_err(|e| e.to_string())?;
-                Ok(format!("passage {from}~{to} is blocked"))
-            }
-            Feedback::StuckAt { position } => Ok(self.block_nearest(graph, *position)),
-        }
+            Feedback::ObjectMissing { id } => Change::ObjectRemoved { id: id.clone() },
+            Feedback::PassageBlocked { from, to } => Change::PassageBlocked {
+                from: from.clone(),
+                to: to.clone(),
+                stuck_at: None,
+            },
+            Feedback::StuckAt { position } => match self.nearest_open(graph, *position) {
+                Some((from, to)) => Change::PassageBlocked {
+                    from,
+                    to,
+                    stuck_at: Some(*position),
+                },
+                None => {
+                    let line = format!(
+                        "stuck at {}, no open passage within {:.1} m: graph unchanged",
+                        place(*position),
+                        self.settings.stuck_radius
+                    );
+                    return Ok((line, None));
+                }
+            },
+        };
+        let line = fold(graph, removed, &change)?;
+        Ok((line, Some(change)))
     }
 
-    /// Blocks the open passage nearest `at` within the stuck radius, if any.
-    fn block_nearest(&self, graph: &mut SceneGraph, at: Point) -> String {
-        let nearest = graph
+    /// The open passage nearest `at` within the stuck radius, if any.
+    fn nearest_open(&self, graph: &SceneGraph, at: Point) -> Option<(String, String)> {
+        graph
             .edges()
             .iter()
             .filter(|e| e.state == EdgeState::Open)
-            .map(|e| (distance(e.position, at), e.from.clone(), e.to.clone()))
-            .filter(|(d, _, _)| *d <= self.settings.stuck_radius)
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        let place = format!("({:.1}, {:.1}, {:.1})", at[0], at[1], at[2]);
-        match nearest {
-            Some((d, a, b)) if graph.set_edge_state(&a, &b, EdgeState::Blocked).is_ok() => {
-                format!("stuck at {place}, {d:.1} m from passage {a}~{b}: blocked")
-            }
-            _ => format!(
-                "stuck at {place}, no open passage within {:.1} m: graph unchanged",
-                self.settings.stuck_radius
-            ),
-        }
+            .map(|e| (distance(e.position, at), e))
+            .filter(|(d, _)| *d <= self.settings.stuck_radius)
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, e)| (e.from.clone(), e.to.clone()))
     }
 
     fn response(
@@ -356,6 +442,41 @@ impl Engine {
         // feedback is applied to a copy and swapped in whole.
         self.state.lock().unwrap_or_else(PoisonError::into_inner)
     }
+}
+
+/// Makes `change` to `graph` (noting a removed object in `removed`); returns the line that
+/// says what changed. The one way feedback and a replay change the graph.
+fn fold(
+    graph: &mut SceneGraph,
+    removed: &mut BTreeSet<String>,
+    change: &Change,
+) -> Result<String, GraphError> {
+    match change {
+        Change::ObjectRemoved { id } => {
+            let object = graph.remove_object(id)?;
+            removed.insert(id.clone());
+            Ok(format!(
+                "{id}[{}] is gone from where it was recorded: removed",
+                object.tag
+            ))
+        }
+        Change::PassageBlocked { from, to, stuck_at } => {
+            graph.set_edge_state(from, to, EdgeState::Blocked)?;
+            Ok(match (stuck_at, graph.edge(from, to)) {
+                (Some(at), Some(edge)) => format!(
+                    "stuck at {}, {:.1} m from passage {from}~{to}: blocked",
+                    place(*at),
+                    distance(edge.position, *at)
+                ),
+                _ => format!("passage {from}~{to} is blocked"),
+            })
+        }
+    }
+}
+
+/// A position as feedback lines show it, metres: `(1.0, 2.0, 0.0)`.
+fn place(at: Point) -> String {
+    format!("({:.1}, {:.1}, {:.1})", at[0], at[1], at[2])
 }
 
 /// Rooms and objects of `graph`.

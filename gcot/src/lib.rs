@@ -38,6 +38,7 @@
 //!   graph, so no plan names an unknown node;
 //! - [`planner`]: what both planners share (scene, limits, token account, result);
 //! - [`engine`]: the long-term graph behind the service: feedback in, plan out;
+//! - [`state`]: the graph's updates kept across restarts in a crash-safe file;
 //! - [`service`]: the HTTP service over an engine (`POST /v1/plan`, `GET /healthz`), with
 //!   its own accept loop that bounds connections and their time under load;
 //! - [`query_cache`]: recent embeddings remembered, so a replan embeds nothing new.
@@ -64,12 +65,13 @@ pub mod route;
 pub mod sayplan;
 mod server;
 pub mod service;
+pub mod state;
 pub mod suite;
 pub mod tokens;
 pub mod view;
 
 pub use decompose::{MAX_SUBTASKS, SearchIntent, decompose, has_word, search_intent};
-pub use engine::{Engine, EngineSettings};
+pub use engine::{Engine, EngineSettings, Replayed};
 pub use error::{FileErrorKind, GraphError, GraphFileError};
 pub use features::{element_line, feature_text};
 pub use gcot::{DEFAULT_TOP_K, Gcot};
@@ -89,6 +91,7 @@ pub use retrieve::{Hit, ROOMS_AND_OBJECTS, RetrievalIndex, RetrieveError};
 pub use route::Route;
 pub use sayplan::{MAX_REPLANS, SayPlan};
 pub use service::{PlanHandler, ServiceSettings, router, serve};
+pub use state::{Change, Kept, StateError, StateFile, Update};
 pub use suite::{
     HouseTasks, PhysicalFailure, SemanticFailure, Task, TaskKind, load_suite, load_tasks,
 };

@@ -3,6 +3,9 @@
 //! - `serp-gcot serve --graph PATH --listen 127.0.0.1:8471`: `POST /v1/plan`,
 //!   `GET /healthz` over the scene graph at PATH (a hierarchical JSON file, or a HOV-SG
 //!   export directory).
+//!   With `--state FILE` the graph's updates from feedback are kept in FILE and replayed
+//!   at the next start.
+//! - `serp-gcot state list --state FILE`: what FILE keeps, one line per update.
 //! - `serp-gcot bench --suite gcot/suite --out DIR`: GCOT against SayPlan on the task
 //!   suite; prints a markdown table and writes `bench.md` and `bench.json`.
 //!
@@ -24,7 +27,7 @@ use serp_gcot::service::{ServiceSettings, serve};
 use serp_gcot::suite::load_suite;
 use serp_gcot::{
     DEFAULT_TOUCH_TOLERANCE, Engine, EngineSettings, Limits, ModelReasoner, OfflineReasoner,
-    Reasoner, SceneGraph, TokenCounter, load_hovsg, load_json,
+    Reasoner, SceneGraph, StateFile, TokenCounter, load_hovsg, load_json,
 };
 use serp_gcot_api::Method;
 use serp_llm::{OpenAiClient, OpenAiSettings};
@@ -53,8 +56,25 @@ enum Command {
     /// all are busy it waits for one). Accept errors (no file descriptor left) back off
     /// 100 ms and are logged at most once a second.
     Serve(ServeArgs),
+    /// List the graph updates a `serve --state FILE` keeps.
+    #[command(subcommand)]
+    State(StateCommand),
     /// Run GCOT and SayPlan on the task suite.
     Bench(BenchArgs),
+}
+
+#[derive(Subcommand)]
+enum StateCommand {
+    /// Print one line per kept update (unix time [s], kind, ids, session), then any
+    /// damaged byte ranges. Reads without locking: works beside a running server.
+    List(StateFileArg),
+}
+
+#[derive(Args)]
+struct StateFileArg {
+    /// The state file.
+    #[arg(long)]
+    state: PathBuf,
 }
 
 /// What both commands plan with.
@@ -110,6 +130,10 @@ struct ServeArgs {
     /// Most connections open at once.
     #[arg(long, default_value_t = ServiceSettings::default().max_connections)]
     max_connections: usize,
+    /// Keep every update feedback makes to the graph in this file (created if missing;
+    /// appended and synced before the reply), and replay it onto the graph at start.
+    #[arg(long)]
+    state: Option<PathBuf>,
     #[command(flatten)]
     planning: PlanningArgs,
 }
@@ -170,6 +194,7 @@ fn main() -> ExitCode {
         .init();
     let result = match Cli::parse().command {
         Command::Serve(args) => run_serve(args),
+        Command::State(StateCommand::List(args)) => list_state(&args.state),
         Command::Bench(args) => run_bench(args),
     };
     match result {
@@ -182,6 +207,11 @@ fn main() -> ExitCode {
 }
 
 fn run_serve(args: ServeArgs) -> Result<(), String> {
+    // Opened first: a file another server holds fails at once, before any embedding.
+    let kept = match &args.state {
+        Some(path) => Some(StateFile::open(path).map_err(|e| format!("--state: {e}"))?),
+        None => None,
+    };
     let graph = load_graph(&args.graph)?;
     let (embedder, reasoner) = planning_parts(&args.planning)?;
     let token = match &args.token_env {
@@ -198,6 +228,11 @@ fn run_serve(args: ServeArgs) -> Result<(), String> {
         engine_settings(&args.planning),
     )
     .map_err(|e| format!("embedding the graph: {e}"))?;
+    if let Some((file, kept)) = kept {
+        engine
+            .keep_state(file, &kept.updates)
+            .map_err(|e| format!("--state: re-embedding the replayed graph: {e}"))?;
+    }
     let settings = ServiceSettings {
         token,
         max_body_bytes: args.max_body,
@@ -228,6 +263,18 @@ fn run_serve(args: ServeArgs) -> Result<(), String> {
             .await
             .map_err(|e| format!("serving: {e}"))
     })
+}
+
+/// `state list`: the updates on stdout, then the skipped ranges.
+fn list_state(path: &Path) -> Result<(), String> {
+    let kept = StateFile::read(path).map_err(|e| e.to_string())?;
+    for update in &kept.updates {
+        println!("{update}");
+    }
+    for skipped in &kept.skipped {
+        println!("skipped {skipped}");
+    }
+    Ok(())
 }
 
 fn run_bench(args: BenchArgs) -> Result<(), String> {
