@@ -5,7 +5,8 @@
 //!   export directory).
 //!   With `--state FILE` the graph's updates from feedback are kept in FILE and replayed
 //!   at the next start.
-//! - `serp-gcot state list --state FILE`: what FILE keeps, one line per update.
+//! - `serp-gcot state list|clear --state FILE`: what FILE keeps, one line per update; or
+//!   empty it (refused while a server has it open).
 //! - `serp-gcot bench --suite gcot/suite --out DIR`: GCOT against SayPlan on the task
 //!   suite; prints a markdown table and writes `bench.md` and `bench.json`.
 //!
@@ -56,7 +57,7 @@ enum Command {
     /// all are busy it waits for one). Accept errors (no file descriptor left) back off
     /// 100 ms and are logged at most once a second.
     Serve(ServeArgs),
-    /// List the graph updates a `serve --state FILE` keeps.
+    /// List or clear the graph updates a `serve --state FILE` keeps.
     #[command(subcommand)]
     State(StateCommand),
     /// Run GCOT and SayPlan on the task suite.
@@ -68,6 +69,9 @@ enum StateCommand {
     /// Print one line per kept update (unix time [s], kind, ids, session), then any
     /// damaged byte ranges. Reads without locking: works beside a running server.
     List(StateFileArg),
+    /// Empty the file, so the next start serves the graph as loaded. Refused while a
+    /// server has the file open.
+    Clear(StateFileArg),
 }
 
 #[derive(Args)]
@@ -195,6 +199,7 @@ fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Command::Serve(args) => run_serve(args),
         Command::State(StateCommand::List(args)) => list_state(&args.state),
+        Command::State(StateCommand::Clear(args)) => clear_state(&args.state),
         Command::Bench(args) => run_bench(args),
     };
     match result {
@@ -274,6 +279,13 @@ fn list_state(path: &Path) -> Result<(), String> {
     for skipped in &kept.skipped {
         println!("skipped {skipped}");
     }
+    Ok(())
+}
+
+/// `state clear`: empties the file, says how many updates it dropped.
+fn clear_state(path: &Path) -> Result<(), String> {
+    let dropped = StateFile::clear(path).map_err(|e| e.to_string())?;
+    eprintln!("{}: cleared {dropped} kept updates", path.display());
     Ok(())
 }
 

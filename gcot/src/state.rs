@@ -11,7 +11,7 @@
 //! A crash while appending loses at most the updates being written (the torn last record
 //! is cut off before the next append); damage elsewhere in the file is skipped with a
 //! warning and the rest is kept; the file is never discarded. While a server has the
-//! file open it holds its lock, so no second server can write it.
+//! file open it holds its lock, so no second server or `state clear` can write it.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -174,7 +174,7 @@ impl Kept {
 #[derive(Debug)]
 pub enum StateError {
     /// It could not be opened, locked, read or written ([`JournalError`] says which and
-    /// where); [`JournalError::Locked`]: a running server has it open.
+    /// where); [`JournalError::Locked`]: a running server (or `state clear`) has it open.
     File(JournalError),
     /// An update did not serialise.
     Encode {
@@ -249,6 +249,20 @@ impl StateFile {
     /// Errors: it cannot be read (a missing file included).
     pub fn read(path: impl AsRef<Path>) -> Result<Kept, StateError> {
         Ok(Kept::decode(Journal::read(path, FORMAT)?))
+    }
+
+    /// Empties the state file at `path`; returns how many updates it held. The file must
+    /// exist: a mistyped path is an error, not a new empty file.
+    ///
+    /// Errors: [`JournalError::Locked`] (wrapped) while a server has it open; it cannot be
+    /// read or truncated.
+    pub fn clear(path: impl AsRef<Path>) -> Result<usize, StateError> {
+        let path = path.as_ref();
+        // Reading first reports a missing file without creating it.
+        Journal::read(path, FORMAT)?;
+        let (mut file, kept) = Self::open(path)?;
+        file.journal.clear()?;
+        Ok(kept.updates.len())
     }
 
     /// Appends `updates` durably (one record each, written and synced at once).

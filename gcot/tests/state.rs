@@ -1,7 +1,8 @@
 //! `serp-gcot serve --state FILE` end to end: the real binary over real HTTP, killed with
 //! SIGKILL and started again over the same file; a torn last record and garbage in the
 //! middle of the file; updates that no longer fit the graph; feedback that cannot be
-//! written (a file size limit), which is then not applied either; `state list`.
+//! written (a file size limit), which is then not applied either; `state list` and
+//! `state clear`, refused while a server holds the file.
 
 mod common;
 
@@ -404,4 +405,59 @@ fn feedback_that_cannot_be_kept_is_not_applied() {
     assert_eq!(client.health().unwrap().nodes, nodes - 1);
     assert_eq!(without_time(&listed(&state)), ["object_removed kettle"]);
     drop(service);
+}
+
+#[test]
+fn state_list_and_clear_and_clear_is_refused_while_a_server_holds_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("gcot.state");
+    let server = Server::start(&state, &dir.path().join("serve.log"));
+    let baseline = server.plan(&probe());
+    server.plan(&request(vec![missing("kitchen_sink")], Some("s")));
+
+    // Listing works beside the running server; clearing does not.
+    assert_eq!(
+        without_time(&listed(&state)),
+        ["object_removed kitchen_sink session=s"]
+    );
+    let refused = state_command("clear", &state);
+    assert!(!refused.status.success());
+    let why = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        why.contains("gcot.state") && why.contains("in use by a running `serp-gcot serve"),
+        "{why}"
+    );
+    assert_eq!(listed(&state).len(), 1, "left as it was");
+    // Nor can a second server keep its state in the same file.
+    let second = Command::new(BIN)
+        .args(["serve", "--graph"])
+        .arg(common::fixture("home.json"))
+        .args(["--listen", &format!("127.0.0.1:{}", free_port())])
+        .arg("--state")
+        .arg(&state)
+        .output()
+        .unwrap();
+    assert!(!second.status.success());
+    assert!(String::from_utf8_lossy(&second.stderr).contains("in use by a running"));
+    server.kill();
+
+    let cleared = state_command("clear", &state);
+    assert!(cleared.status.success(), "{cleared:?}");
+    assert!(String::from_utf8_lossy(&cleared.stderr).contains("cleared 1 kept updates"));
+    assert!(listed(&state).is_empty());
+    assert_eq!(std::fs::metadata(&state).unwrap().len(), 0);
+    let server = Server::start(&state, &dir.path().join("again.log"));
+    assert_eq!(server.plan(&probe()), baseline, "the graph as loaded");
+    server.kill();
+
+    let missing_file = dir.path().join("none.state");
+    for action in ["list", "clear"] {
+        let out = state_command(action, &missing_file);
+        assert!(!out.status.success(), "{action}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("none.state"),
+            "{action}"
+        );
+    }
+    assert!(!missing_file.exists(), "neither creates the file");
 }
