@@ -327,6 +327,107 @@ def hovsg_mini(out):
             "embedding": embedding,
         })
 
+def hovsg_house(out):
+    """A two-floor HOV-SG export the way HOV-SG writes one for a real house: rooms named by
+    its room classifier, objects carrying only the open-vocabulary label it gave them (some
+    in snake_case), their merged 8-corner boxes, footprints that touch where walls are
+    shared, no doors and no stairs. y is up; footprints are ground-plane [x, z] points."""
+    height, levels = 2.6, {"0": 0.0, "1": 3.0}
+    rooms = {  # id: (floor, name, (x0, z0, x1, z1))
+        "0_0": ("0", "kitchen", (0.0, 0.0, 4.0, 4.0)),
+        "0_1": ("0", "living room", (4.1, 0.0, 10.0, 4.0)),
+        "0_2": ("0", "hallway", (0.0, 4.1, 10.0, 5.6)),
+        "0_3": ("0", "bathroom", (0.0, 5.7, 3.0, 8.0)),
+        "0_4": ("0", "office", (3.1, 5.7, 7.0, 8.0)),
+        "1_0": ("1", "corridor", (0.0, 4.1, 10.0, 5.6)),
+        "1_1": ("1", "bedroom", (0.0, 0.0, 5.0, 4.0)),
+        "1_2": ("1", "bedroom", (5.1, 0.0, 10.0, 4.0)),
+        "1_3": ("1", "bathroom", (0.0, 5.7, 3.0, 8.0)),
+        "1_4": ("1", "kids room", (3.1, 5.7, 8.0, 8.0)),
+    }
+    objects = {  # room: [(label, (x, z) centre, (w, d, h) size m, height of bottom m)]
+        "0_0": [("refrigerator", (0.5, 0.5), (0.7, 0.7, 1.8), 0.0),
+                ("kitchen_cabinet", (2.0, 0.3), (1.8, 0.6, 0.9), 0.0),
+                ("sink", (2.0, 0.3), (0.6, 0.5, 0.2), 0.9),
+                ("stove", (3.4, 0.4), (0.6, 0.6, 0.9), 0.0),
+                ("dining table", (2.0, 2.6), (1.4, 0.9, 0.75), 0.0),
+                ("chair", (1.2, 2.6), (0.45, 0.45, 0.9), 0.0),
+                ("chair", (2.8, 2.6), (0.45, 0.45, 0.9), 0.0),
+                ("mug", (2.2, 2.5), (0.08, 0.08, 0.1), 0.75)],
+        "0_1": [("couch", (7.0, 3.4), (2.2, 0.9, 0.8), 0.0),
+                ("armchair", (5.0, 2.0), (0.8, 0.8, 0.9), 0.0),
+                ("coffee_table", (7.0, 2.2), (1.1, 0.6, 0.45), 0.0),
+                ("tv_monitor", (7.0, 0.2), (1.2, 0.1, 0.7), 0.5),
+                ("potted_plant", (9.5, 0.5), (0.4, 0.4, 1.0), 0.0),
+                ("bookshelf", (4.5, 0.3), (1.0, 0.35, 2.0), 0.0)],
+        "0_2": [("shoe_rack", (1.0, 4.4), (0.9, 0.35, 0.8), 0.0),
+                ("mirror", (5.0, 4.2), (0.6, 0.05, 1.2), 0.6)],
+        "0_3": [("toilet", (0.5, 7.5), (0.4, 0.7, 0.8), 0.0),
+                ("sink", (1.5, 7.7), (0.5, 0.4, 0.85), 0.0),
+                ("bathtub", (2.2, 6.5), (1.6, 0.75, 0.6), 0.0),
+                ("towel", (1.0, 5.8), (0.5, 0.05, 0.7), 0.8)],
+        "0_4": [("desk", (5.0, 7.5), (1.4, 0.7, 0.75), 0.0),
+                ("office_chair", (5.0, 6.9), (0.6, 0.6, 1.0), 0.0),
+                ("laptop", (5.0, 7.5), (0.35, 0.25, 0.02), 0.75),
+                ("printer", (6.3, 7.6), (0.45, 0.4, 0.25), 0.0)],
+        "1_0": [("laundry_basket", (9.0, 4.4), (0.5, 0.4, 0.6), 0.0)],
+        "1_1": [("bed", (2.5, 1.2), (2.0, 1.6, 0.55), 0.0),
+                ("nightstand", (1.0, 0.3), (0.45, 0.4, 0.55), 0.0),
+                ("lamp", (1.0, 0.3), (0.2, 0.2, 0.4), 0.55),
+                ("wardrobe", (4.3, 3.6), (1.2, 0.6, 2.0), 0.0)],
+        "1_2": [("bed", (7.5, 1.2), (1.6, 2.0, 0.55), 0.0),
+                ("dresser", (9.4, 3.5), (1.0, 0.5, 0.9), 0.0),
+                ("book", (9.4, 3.5), (0.15, 0.22, 0.03), 0.9)],
+        "1_3": [("shower", (0.5, 7.5), (0.9, 0.9, 2.1), 0.0),
+                ("toilet", (2.5, 7.5), (0.4, 0.7, 0.8), 0.0),
+                ("sink", (1.5, 5.9), (0.5, 0.4, 0.85), 0.0)],
+        "1_4": [("basketball", (4.0, 6.5), (0.24, 0.24, 0.24), 0.0),
+                ("teddy_bear", (6.0, 7.5), (0.3, 0.2, 0.35), 0.5),
+                ("toy_box", (6.0, 7.5), (0.8, 0.5, 0.5), 0.0),
+                ("bed", (7.0, 6.5), (1.0, 1.9, 0.45), 0.0)],
+    }
+
+    def box8(x0, y0, z0, x1, y1, z1):
+        return [[r3(x), r3(y), r3(z)] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)]
+
+    graph = out / "graph"
+    for sub in ("floors", "rooms", "objects"):
+        (graph / sub).mkdir(parents=True, exist_ok=True)
+    for fid, zero in levels.items():
+        write(graph / "floors" / f"{fid}.json", {
+            "floor_id": fid,
+            "name": f"floor_{fid}",
+            "rooms": [r for r, v in rooms.items() if v[0] == fid],
+            "vertices": box8(0.0, zero, 0.0, 10.0, zero + height, 8.0),
+            "floor_height": height,
+            "floor_zero_level": zero,
+        })
+    for rid, (fid, name, (x0, z0, x1, z1)) in rooms.items():
+        ids = [f"{rid}_{k}" for k in range(len(objects[rid]))]
+        write(graph / "rooms" / f"{rid}.json", {
+            "room_id": rid,
+            "name": name,
+            "floor_id": fid,
+            "objects": ids,
+            "vertices": [[x, z] for x in (x0, x1) for z in (z0, z1)],
+            "room_height": height,
+            "room_zero_level": levels[fid],
+            "embeddings": [],
+        })
+        for oid, (label, (x, z), (w, d, h), bottom) in zip(ids, objects[rid]):
+            y0 = levels[fid] + bottom
+            write(graph / "objects" / f"{oid}.json", {
+                "object_id": oid,
+                "vertices": box8(x - w / 2, y0, z - d / 2, x + w / 2, y0 + h, z + d / 2),
+                "room_id": rid,
+                "name": label,
+                "embedding": "",
+            })
+
+
+def r3(x):
+    return round(x, 3)
+
 
 def write(path, doc, indent=None):
     text = json.dumps(doc, indent=indent)
@@ -340,3 +441,4 @@ if __name__ == "__main__":
     write(HERE / "office.json", office(), indent=1)
     write(HERE / "corridor.json", corridor(), indent=1)
     hovsg_mini(HERE / "hovsg-mini")
+    hovsg_house(HERE / "hovsg-house")

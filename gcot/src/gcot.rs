@@ -170,7 +170,9 @@ impl Gcot<'_> {
         let offered = |id: &String| candidates.iter().any(|c| &c.id == id);
         if selected.is_empty() || !selected.iter().all(offered) {
             s.rejected.extend(candidates.iter().map(|c| c.id.clone()));
-            notes.push(format!("{}: none of the selection fits", s.text));
+            let why = self.reasoner.unserved(&s.text, graph);
+            let why = why.unwrap_or_else(|| "none of the selection fits".to_owned());
+            notes.push(format!("{}: {why}", s.text));
             return Ok(());
         }
         let view = GraphView::subset(graph, &selected)

@@ -484,6 +484,13 @@ impl Reasoner for OfflineReasoner {
         graph.node(id).map(|node| goal.rule(node))
     }
 
+    fn unserved(&self, subtask: &str, graph: &SceneGraph) -> Option<String> {
+        match self.read(subtask, graph).ok()?.serves {
+            Serves::Nothing(closest) => Some(nothing_serves(subtask, closest.as_ref())),
+            _ => None,
+        }
+    }
+
     fn plan(&self, q: &PlanQuestion<'_>) -> Result<Answer<PlanAnswer>, ReasonError> {
         let shown: Vec<&Node> = shown_targets(q.graph, q.view);
         let Some(mut here) = q

@@ -176,6 +176,14 @@ pub trait Reasoner: Send + Sync {
         None
     }
 
+    /// Why nothing in `graph` can serve `subtask`, when the answerer knows it whatever
+    /// the candidates (the offline reasoner: its meaning rule accepted no category); `None`
+    /// otherwise. Said in the "not plannable" answer. No model call.
+    fn unserved(&self, subtask: &str, graph: &SceneGraph) -> Option<String> {
+        let _ = (subtask, graph);
+        None
+    }
+
     /// The nodes of the view that achieve the goal, or why the view cannot.
     fn plan(&self, question: &PlanQuestion<'_>) -> Result<Answer<PlanAnswer>, ReasonError>;
 
@@ -198,6 +206,9 @@ impl<R: Reasoner + ?Sized> Reasoner for std::sync::Arc<R> {
     }
     fn selection_rule(&self, subtask: &str, id: &str, graph: &SceneGraph) -> Option<String> {
         (**self).selection_rule(subtask, id, graph)
+    }
+    fn unserved(&self, subtask: &str, graph: &SceneGraph) -> Option<String> {
+        (**self).unserved(subtask, graph)
     }
     fn plan(&self, question: &PlanQuestion<'_>) -> Result<Answer<PlanAnswer>, ReasonError> {
         (**self).plan(question)
