@@ -92,9 +92,34 @@ impl Gcot<'_> {
         {
             iterations += 1;
             let k = self.top_k * iterations as usize;
-            for (s, vector) in subtasks.iter_mut().zip(&vectors) {
-                if s.planned.is_none() {
-                    self.attempt(task, start_room, s, vector, k, &mut notes, &mut account)?;
+            let mut chosen: Vec<(usize, Vec<String>)> = Vec::new();
+            for (j, (s, vector)) in subtasks.iter_mut().zip(&vectors).enumerate() {
+                if s.planned.is_none()
+                    && let Some(selected) =
+                        self.select(task, s, vector, k, &mut notes, &mut account)?
+                {
+                    chosen.push((j, selected));
+                }
+            }
+            let together = chosen.len() > 1
+                && self.plan_together(
+                    task,
+                    start_room,
+                    &mut subtasks,
+                    &chosen,
+                    &mut notes,
+                    &mut account,
+                )?;
+            if !together {
+                for (j, selected) in chosen {
+                    self.plan_alone(
+                        task,
+                        start_room,
+                        &mut subtasks[j],
+                        selected,
+                        &mut notes,
+                        &mut account,
+                    )?;
                 }
             }
         }
@@ -133,23 +158,22 @@ impl Gcot<'_> {
         )))
     }
 
-    /// One attempt at sub-task `s`: retrieve, select, distil, plan, check.
-    #[allow(clippy::too_many_arguments)]
-    fn attempt(
+    /// Sub-task `s`'s selection among its `k` best candidates not rejected yet, or
+    /// `None` (with a note) when none fits.
+    fn select(
         &self,
         task: &str,
-        start_room: &str,
         s: &mut Subtask,
         vector: &[f32],
         k: usize,
         notes: &mut Vec<String>,
         account: &mut Account,
-    ) -> Result<(), PlanFailure> {
+    ) -> Result<Option<Vec<String>>, PlanFailure> {
         let graph = self.scene.graph;
         let candidates = self.candidates(s, vector, k)?;
         if candidates.is_empty() {
             notes.push(format!("{}: nothing left to retrieve", s.text));
-            return Ok(());
+            return Ok(None);
         }
         account.check_time()?;
         let lines: String = candidates.iter().map(|c| format!("{}\n", c.text)).collect();
@@ -164,7 +188,7 @@ impl Gcot<'_> {
             Ok(answer) => account.book(self.scene.counter.count(&lines), answer),
             Err(e) => {
                 notes.push(format!("{}: {}", s.text, model_failure(e)?));
-                return Ok(());
+                return Ok(None);
             }
         };
         let offered = |id: &String| candidates.iter().any(|c| &c.id == id);
@@ -173,11 +197,25 @@ impl Gcot<'_> {
             let why = self.reasoner.unserved(&s.text, graph);
             let why = why.unwrap_or_else(|| "none of the selection fits".to_owned());
             notes.push(format!("{}: {why}", s.text));
-            return Ok(());
+            return Ok(None);
         }
+        Ok(Some(selected))
+    }
+
+    /// Plans sub-task `s` alone over the part `selected` distils, and checks it.
+    fn plan_alone(
+        &self,
+        task: &str,
+        start_room: &str,
+        s: &mut Subtask,
+        selected: Vec<String>,
+        notes: &mut Vec<String>,
+        account: &mut Account,
+    ) -> Result<(), PlanFailure> {
+        let graph = self.scene.graph;
         let view = GraphView::subset(graph, &selected)
             .map_err(|e| PlanFailure::NotPlannable(e.to_string()))?;
-        match self.plan_over(task, start_room, s, &view, notes, account)? {
+        match self.plan_over(task, start_room, &s.text, &view, notes, account)? {
             Some(visit) => {
                 s.planned = Some((visit, view));
                 s.selected = selected;
@@ -216,13 +254,13 @@ impl Gcot<'_> {
             .collect()
     }
 
-    /// Plans sub-task `s` over `view` and checks the answer; `None` (with a note) when
-    /// the view does not make a plan.
+    /// Plans `goal` (one sub-task, or several joined by "; ") over `view` and checks the
+    /// answer; `None` (with a note) when the view does not make a plan.
     fn plan_over(
         &self,
         task: &str,
         start_room: &str,
-        s: &Subtask,
+        goal: &str,
         view: &GraphView,
         notes: &mut Vec<String>,
         account: &mut Account,
@@ -230,29 +268,70 @@ impl Gcot<'_> {
         let graph = self.scene.graph;
         let question = PlanQuestion {
             task,
-            goal: &s.text,
+            goal,
             graph,
             view,
             start_room: Some(start_room),
             context: notes,
         };
         let Some(visit) = ask_plan(&self.scene, self.reasoner, &question, account)?
-            .map_err(|why| notes.push(format!("{}: {why}", s.text)))
+            .map_err(|why| notes.push(format!("{goal}: {why}")))
             .ok()
         else {
             return Ok(None);
         };
-        let goal = [Visits {
+        let visits = [Visits {
             subtask: 0,
             ids: visit.clone(),
         }];
-        match assemble(graph, start_room, &goal, self.limits.robot_width) {
+        match assemble(graph, start_room, &visits, self.limits.robot_width) {
             Ok(_) => Ok(Some(visit)),
             Err(why) => {
-                notes.push(format!("{}: {why}", s.text));
+                notes.push(format!("{goal}: {why}"));
                 Ok(None)
             }
         }
+    }
+
+    /// Plans the `chosen` sub-tasks (index, selection), in order, with one question over
+    /// the union of the parts their selections distil — one view sent, not one per
+    /// sub-task — and splits the answer back into them. `false` (nothing planned, a note)
+    /// when there is no plan or it does not split into one part per sub-task, in order;
+    /// each is then planned alone.
+    fn plan_together(
+        &self,
+        task: &str,
+        start_room: &str,
+        subtasks: &mut [Subtask],
+        chosen: &[(usize, Vec<String>)],
+        notes: &mut Vec<String>,
+        account: &mut Account,
+    ) -> Result<bool, PlanFailure> {
+        let graph = self.scene.graph;
+        let union: BTreeSet<&String> = chosen.iter().flat_map(|(_, ids)| ids).collect();
+        let view = GraphView::subset(graph, union)
+            .map_err(|e| PlanFailure::NotPlannable(e.to_string()))?;
+        let texts: Vec<&str> = chosen
+            .iter()
+            .map(|(j, _)| subtasks[*j].text.as_str())
+            .collect();
+        let goal = texts.join("; ");
+        let Some(visit) = self.plan_over(task, start_room, &goal, &view, notes, account)? else {
+            return Ok(false);
+        };
+        let Some(parts) = split_visits(&visit, chosen) else {
+            notes.push(format!(
+                "{goal}: the plan does not serve each sub-task in turn"
+            ));
+            return Ok(false);
+        };
+        for ((j, selected), ids) in chosen.iter().zip(parts) {
+            let part = GraphView::subset(graph, selected)
+                .map_err(|e| PlanFailure::NotPlannable(e.to_string()))?;
+            subtasks[*j].planned = Some((ids, part));
+            subtasks[*j].selected.clone_from(selected);
+        }
+        Ok(true)
     }
 
     /// Merges the sub-task plans in order into one plan over 𝒢̂ = ∪ 𝒢̂ⱼ.
@@ -296,5 +375,52 @@ impl Gcot<'_> {
             iterations,
             selected,
         })
+    }
+}
+
+/// `visit` split into one part per chosen sub-task, in order: each node goes to the first
+/// sub-task from the current one on whose selection holds it (rooms on the way go with the
+/// node they lead to), and the next node is looked for from the sub-task after it. `None`
+/// when a sub-task gets nothing or rooms are left over at the end.
+fn split_visits(visit: &[String], chosen: &[(usize, Vec<String>)]) -> Option<Vec<Vec<String>>> {
+    let mut parts: Vec<Vec<String>> = vec![Vec::new(); chosen.len()];
+    let mut next = 0;
+    let mut on_the_way: Vec<String> = Vec::new();
+    for id in visit {
+        match (next..chosen.len()).find(|&k| chosen[k].1.contains(id)) {
+            Some(k) => {
+                parts[k].append(&mut on_the_way);
+                parts[k].push(id.clone());
+                next = k + 1;
+            }
+            None => on_the_way.push(id.clone()),
+        }
+    }
+    (on_the_way.is_empty() && parts.iter().all(|p| !p.is_empty())).then_some(parts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::split_visits;
+
+    fn ids(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn a_joint_plan_splits_into_its_sub_tasks_in_order() {
+        let chosen = [(0, ids(&["kitchen"])), (2, ids(&["cup_1", "cup_2"]))];
+        let parts = split_visits(&ids(&["kitchen", "kitchen", "cup_2"]), &chosen).unwrap();
+        assert_eq!(parts, [ids(&["kitchen"]), ids(&["kitchen", "cup_2"])]);
+        // The same node serving two sub-tasks is visited for each.
+        let twice = [(0, ids(&["sink"])), (1, ids(&["sink"]))];
+        assert_eq!(
+            split_visits(&ids(&["bath", "sink", "sink"]), &twice).unwrap(),
+            [ids(&["bath", "sink"]), ids(&["sink"])]
+        );
+        // Out of order, a sub-task left without a visit, rooms left at the end: no split.
+        assert!(split_visits(&ids(&["cup_1", "kitchen"]), &chosen).is_none());
+        assert!(split_visits(&ids(&["kitchen"]), &chosen).is_none());
+        assert!(split_visits(&ids(&["kitchen", "cup_1", "hall"]), &chosen).is_none());
     }
 }
