@@ -128,6 +128,24 @@ fn ends_sentence(word: &str) -> bool {
     word.ends_with(['.', '!', '?', ';'])
 }
 
+/// `text` as its main clause and its reason clause: "find somewhere to sit because your
+/// legs are tired" asks for a seat, not a bed.
+pub(crate) fn clauses(text: &str) -> (String, String) {
+    let words: Vec<&str> = text.split_whitespace().collect();
+    let at = words
+        .iter()
+        .position(|w| REASON_WORDS.contains(&bare(w).as_str()));
+    match at {
+        None => (words.join(" "), String::new()),
+        // "since lunch has gone cold, warm up the leftovers": the reason ends at the comma.
+        Some(0) => match words.iter().position(|w| w.ends_with(',')) {
+            Some(comma) => (words[comma + 1..].join(" "), words[..=comma].join(" ")),
+            None => (words.join(" "), String::new()),
+        },
+        Some(i) => (words[..i].join(" "), words[i..].join(" ")),
+    }
+}
+
 /// `word` lower-cased, without punctuation at either end.
 fn bare(word: &str) -> String {
     word.trim_matches(|c: char| !c.is_alphanumeric())
@@ -213,5 +231,28 @@ mod tests {
         assert_eq!(out.len(), MAX_SUBTASKS);
         assert_eq!(out[..7], ["a1", "a2", "a3", "a4", "a5", "a6", "a7"]);
         assert_eq!(out[7], "a8, then a9, then a10");
+    }
+
+    #[test]
+    fn a_reason_is_split_from_what_is_asked_wherever_it_stands() {
+        let split = |t: &str| clauses(t);
+        assert_eq!(
+            split("find somewhere to sit because your legs are tired"),
+            (
+                "find somewhere to sit".to_owned(),
+                "because your legs are tired".to_owned()
+            )
+        );
+        assert_eq!(
+            split("since lunch has gone cold, warm up the leftovers"),
+            (
+                "warm up the leftovers".to_owned(),
+                "since lunch has gone cold,".to_owned()
+            )
+        );
+        assert_eq!(
+            split("take a nap"),
+            ("take a nap".to_owned(), String::new())
+        );
     }
 }

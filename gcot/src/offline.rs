@@ -40,7 +40,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use serp_embed::{TextEmbedder, cosine};
 
-use crate::decompose::decompose;
+use crate::decompose::{clauses, decompose};
 use crate::graph::{Node, NodeKind, SceneGraph};
 use crate::intent::{SearchIntent, object_tags, search_intent, words_of};
 use crate::meaning::{MeaningRule, Ranked, accept, category_text, rank};
@@ -73,9 +73,6 @@ const VECTOR_CACHE: usize = 4096;
 /// Most candidates one selection keeps (the most similar of the serving ones): an
 /// answerer names the few it would use, not every match.
 pub const MAX_SELECTED: usize = 2;
-
-/// Words that open a reason clause.
-const REASON_WORDS: [&str; 3] = ["since", "because", "cause"];
 
 /// What serves a goal, and by which rule.
 #[derive(Debug, Clone)]
@@ -207,28 +204,6 @@ fn within(graph: &SceneGraph, intent: &SearchIntent, node: &Node) -> bool {
 fn words_list(tags: &[String]) -> String {
     let words: Vec<String> = tags.iter().map(|t| label_words(t)).collect();
     words.join(" or ")
-}
-
-/// `text` as its main clause and its reason clause: "find somewhere to sit because your
-/// legs are tired" asks for a seat, not a bed.
-fn clauses(text: &str) -> (String, String) {
-    let words: Vec<&str> = text.split_whitespace().collect();
-    let bare = |w: &str| {
-        w.trim_matches(|c: char| !c.is_alphanumeric())
-            .to_lowercase()
-    };
-    let at = words
-        .iter()
-        .position(|w| REASON_WORDS.contains(&bare(w).as_str()));
-    match at {
-        None => (words.join(" "), String::new()),
-        // "since lunch has gone cold, warm up the leftovers": the reason ends at the comma.
-        Some(0) => match words.iter().position(|w| w.ends_with(',')) {
-            Some(comma) => (words[comma + 1..].join(" "), words[..=comma].join(" ")),
-            None => (words.join(" "), String::new()),
-        },
-        Some(i) => (words[..i].join(" "), words[i..].join(" ")),
-    }
 }
 
 impl OfflineReasoner {
